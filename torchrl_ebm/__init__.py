@@ -1,0 +1,6 @@
+"""torchrl_ebm: goal-conditioned planning with energy-shaped latent world models, TorchRL-native."""
+from torchrl_ebm.errors import OGBenchInputError
+from torchrl_ebm.tasks import OGBenchTask, get_task, list_tasks
+
+__version__ = "0.1.0"
+__all__ = ["OGBenchInputError", "OGBenchTask", "get_task", "list_tasks", "__version__"]

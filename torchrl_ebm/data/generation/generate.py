@@ -1,0 +1,210 @@
+"""Generate an OGBench locomaze dataset locally, in the official ``.npz`` format.
+
+Writes ``<out_dir>/<dataset_id>.npz`` (``num_episodes`` episodes) and ``<dataset_id>-val.npz``
+(``num_episodes // 10`` more), with OGBench's keys and dtypes (``observations``, ``actions``,
+``qpos``, ``qvel`` float32; ``terminals`` bool; ``np.savez_compressed``), so the files load with
+``ogbench.load_dataset`` unchanged. A ``<dataset_id>.json`` sidecar records how they were made.
+Files are written to temporary names and renamed, so an interrupted run leaves nothing that
+looks complete.
+"""
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from torchrl_ebm.data.generation.collect import EpisodeArrays, collect_episode
+from torchrl_ebm.data.generation.policies import DirectionPolicy, make_direction_policy
+from torchrl_ebm.data.generation.simulator import LocomazeSimulator
+from torchrl_ebm.errors import OGBenchInputError
+from torchrl_ebm.maze import maze_layout
+from torchrl_ebm.tasks import OGBenchTask, get_task
+
+__all__ = ["GenerationConfig", "generate_dataset", "default_data_dir", "dataset_paths"]
+
+_FIELDS = ("observations", "actions", "terminals", "qpos", "qvel")
+
+
+def default_data_dir() -> Path:
+    """``$OGBENCH_DATA_DIR`` or OGBench's own default ``~/.ogbench/data``."""
+    return Path(os.environ.get("OGBENCH_DATA_DIR", "~/.ogbench/data")).expanduser()
+
+
+def dataset_paths(task: OGBenchTask | str, data_dir: str | Path | None = None) -> tuple[Path, Path]:
+    """``(train_path, val_path)`` of a task's dataset files."""
+    task = get_task(task)
+    root = Path(data_dir).expanduser() if data_dir is not None else default_data_dir()
+    return root / f"{task.dataset_id}.npz", root / f"{task.dataset_id}-val.npz"
+
+
+@dataclass
+class GenerationConfig:
+    """What to collect. ``None`` fields take the task's OGBench values."""
+
+    task: str
+    seed: int = 0
+    num_episodes: int | None = None
+    episode_length: int | None = None
+    noise: float | None = None
+
+    def resolved(self) -> GenerationConfig:
+        task = get_task(self.task)
+        cfg = GenerationConfig(
+            task=task.name,
+            seed=int(self.seed),
+            num_episodes=task.num_episodes if self.num_episodes is None else int(self.num_episodes),
+            episode_length=task.episode_length if self.episode_length is None else int(self.episode_length),
+            noise=task.action_noise if self.noise is None else float(self.noise),
+        )
+        if cfg.num_episodes < 1:
+            raise OGBenchInputError(f"num_episodes must be >= 1, got {cfg.num_episodes}")
+        if cfg.episode_length < 1:
+            raise OGBenchInputError(f"episode_length must be >= 1, got {cfg.episode_length}")
+        if not (cfg.noise >= 0 and np.isfinite(cfg.noise)):
+            raise OGBenchInputError(f"noise must be a finite number >= 0, got {cfg.noise}")
+        return cfg
+
+
+# --- worker side -------------------------------------------------------------------
+_WORKER: dict = {}
+
+
+def _init_worker(cfg: GenerationConfig, expert: DirectionPolicy | None) -> None:
+    task = get_task(cfg.task)
+    _WORKER["cfg"] = cfg
+    _WORKER["task"] = task
+    _WORKER["sim"] = LocomazeSimulator(task)
+    _WORKER["layout"] = maze_layout(task.maze)
+    _WORKER["policy"] = make_direction_policy(task.agent, expert)
+
+
+def _collect_chunk(episode_indices: list[int]) -> list[tuple[int, EpisodeArrays]]:
+    cfg, task = _WORKER["cfg"], _WORKER["task"]
+    return [
+        (
+            i,
+            collect_episode(
+                _WORKER["sim"],
+                _WORKER["layout"],
+                _WORKER["policy"],
+                dataset_type=task.dataset_type,
+                episode_length=cfg.episode_length,
+                noise=cfg.noise,
+                goal_tolerance=task.goal_tolerance,
+                seed=cfg.seed,
+                episode_index=i,
+            ),
+        )
+        for i in episode_indices
+    ]
+
+
+# --- driver side -------------------------------------------------------------------
+def _atomic_savez(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    tmp = path.with_name(path.name + f".tmp-{os.getpid()}")
+    try:
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, **arrays)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def generate_dataset(
+    task: OGBenchTask | str,
+    data_dir: str | Path | None = None,
+    *,
+    seed: int = 0,
+    num_episodes: int | None = None,
+    episode_length: int | None = None,
+    noise: float | None = None,
+    workers: int | None = None,
+    expert: DirectionPolicy | None = None,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> tuple[Path, Path]:
+    """Collect a dataset with OGBench's procedure and write the train and ``-val`` files.
+
+    Args:
+        task: task name or :class:`OGBenchTask`.
+        data_dir: output folder (default: :func:`default_data_dir`).
+
+    Keyword Args:
+        seed: base seed; episode ``i`` uses ``SeedSequence([seed, i])``.
+        num_episodes, episode_length, noise: override the task's OGBench values.
+        workers: collection processes (default: all CPU cores, at most 8).
+        expert: the direction-following policy (required for antmaze).
+        overwrite: regenerate even if both files exist.
+        progress: show a tqdm bar.
+
+    Returns:
+        ``(train_path, val_path)``.
+    """
+    cfg = GenerationConfig(str(get_task(task).name), seed, num_episodes, episode_length, noise).resolved()
+    task = get_task(cfg.task)
+    make_direction_policy(task.agent, expert)  # fail fast, before any worker starts
+    train_path, val_path = dataset_paths(task, data_dir)
+    if train_path.exists() and val_path.exists() and not overwrite:
+        return train_path, val_path
+    train_path.parent.mkdir(parents=True, exist_ok=True)
+
+    n_train, n_val = cfg.num_episodes, cfg.num_episodes // 10
+    n_total, rows = n_train + n_val, cfg.episode_length + 1
+    workers = max(1, min(workers or os.cpu_count() or 1, 8, n_total))
+    chunk = max(1, min(16, n_total // (4 * workers) or 1))
+    chunks = [list(range(s, min(s + chunk, n_total))) for s in range(0, n_total, chunk)]
+
+    out: dict[str, np.ndarray] | None = None
+    start = time.perf_counter()
+    bar = tqdm(total=n_total, desc=f"generate {task.dataset_id}", unit="ep", disable=not progress)
+
+    def place(results):
+        nonlocal out
+        for i, ep in results:
+            if out is None:
+                out = {k: np.empty((n_total * rows, *getattr(ep, k).shape[1:]), getattr(ep, k).dtype) for k in _FIELDS}
+            for k in _FIELDS:
+                out[k][i * rows : (i + 1) * rows] = getattr(ep, k)
+        bar.update(len(results))
+
+    try:
+        if workers == 1:
+            _init_worker(cfg, expert)
+            for c in chunks:
+                place(_collect_chunk(c))
+        else:
+            ctx = mp.get_context("spawn")
+            with ctx.Pool(workers, initializer=_init_worker, initargs=(cfg, expert)) as pool:
+                for results in pool.imap_unordered(_collect_chunk, chunks):
+                    place(results)
+    finally:
+        bar.close()
+        _WORKER.clear()
+    collect_seconds = time.perf_counter() - start
+
+    split = n_train * rows
+    _atomic_savez(train_path, {k: v[:split] for k, v in out.items()})
+    _atomic_savez(val_path, {k: v[split:] for k, v in out.items()})
+    meta = {
+        "generator": "torchrl_ebm.data.generation",
+        "dataset_id": task.dataset_id,
+        "official_ogbench_dataset": task.official,
+        **asdict(cfg),
+        "val_episodes": n_val,
+        "train_transitions": n_train * cfg.episode_length,
+        "collect_seconds": round(collect_seconds, 2),
+        "total_seconds": round(time.perf_counter() - start, 2),
+        "workers": workers,
+    }
+    meta_path = train_path.with_suffix(".json")
+    tmp = meta_path.with_name(meta_path.name + ".tmp")
+    tmp.write_text(json.dumps(meta, indent=2))
+    os.replace(tmp, meta_path)
+    return train_path, val_path

@@ -1,0 +1,10 @@
+"""OGBench navigation tasks as TorchRL environments."""
+from torchrl_ebm.envs.ogbench_env import (
+    make_ogbench_env,
+    make_task_batch_env,
+    NUM_EVAL_TASKS,
+    OGBenchInfoReader,
+    TaskResetWrapper,
+)
+
+__all__ = ["make_ogbench_env", "make_task_batch_env", "OGBenchInfoReader", "TaskResetWrapper", "NUM_EVAL_TASKS"]
