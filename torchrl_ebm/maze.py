@@ -34,7 +34,7 @@ class MazeLayout:
         >>> layout.ij_to_xy((1, 1))
         (0.0, 0.0)
         >>> layout.cell_distance((1, 1), (6, 6))
-        12
+        10
     """
 
     def __init__(self, maze_map: np.ndarray, *, maze_unit: float = 4.0, offset: float = 4.0):

@@ -37,29 +37,31 @@ def read_ogbench_file(path: str | Path, task: OGBenchTask | None = None) -> dict
     path = Path(path)
     if not path.is_file():
         raise OGBenchInputError(f"{path}: dataset file not found")
-    try:
-        archive = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-        raise OGBenchInputError(f"{path}: not a readable .npz archive ({type(err).__name__}: {err})") from err
-    if not isinstance(archive, np.lib.npyio.NpzFile):
-        raise OGBenchInputError(f"{path}: expected an .npz archive of arrays, got a single {type(archive).__name__}")
-
-    with archive:
-        present = set(archive.files)
-        missing = [k for k in REQUIRED_KEYS if k not in present]
-        if missing:
+    with open(path, "rb") as handle:  # we own the handle, so a failed parse never leaks it
+        try:
+            archive = np.load(handle, allow_pickle=False)
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+            raise OGBenchInputError(f"{path}: not a readable .npz archive ({type(err).__name__}: {err})") from err
+        if not isinstance(archive, np.lib.npyio.NpzFile):
             raise OGBenchInputError(
-                f"{path}: missing required key(s) {missing}; found {sorted(present)} "
-                f"(an OGBench dataset has {list(REQUIRED_KEYS)}, optionally {list(OPTIONAL_KEYS)})"
+                f"{path}: expected an .npz archive of arrays, got a single {type(archive).__name__}"
             )
-        arrays = {}
-        for key in REQUIRED_KEYS + tuple(k for k in OPTIONAL_KEYS if k in present):
-            try:
-                arrays[key] = archive[key]
-            except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+        with archive:
+            present = set(archive.files)
+            missing = [k for k in REQUIRED_KEYS if k not in present]
+            if missing:
                 raise OGBenchInputError(
-                    f"{path}: field {key!r} is corrupt or truncated ({type(err).__name__}: {err})"
-                ) from err
+                    f"{path}: missing required key(s) {missing}; found {sorted(present)} "
+                    f"(an OGBench dataset has {list(REQUIRED_KEYS)}, optionally {list(OPTIONAL_KEYS)})"
+                )
+            arrays = {}
+            for key in REQUIRED_KEYS + tuple(k for k in OPTIONAL_KEYS if k in present):
+                try:
+                    arrays[key] = archive[key]
+                except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+                    raise OGBenchInputError(
+                        f"{path}: field {key!r} is corrupt or truncated ({type(err).__name__}: {err})"
+                    ) from err
 
     _check_shapes(path, arrays, task)
     out = {

@@ -1,0 +1,177 @@
+import json
+import math
+
+import gymnasium
+import numpy as np
+import ogbench
+import pytest
+
+from torchrl_ebm import get_task, OGBenchInputError
+from torchrl_ebm.data.generation import collect_episode, generate_dataset, LocomazeSimulator, PointDirectionPolicy
+from torchrl_ebm.data.generation.collect import _episode_rng, EXPLORE_DIRECTION_PERIOD, STITCH_GOAL_HOPS
+from torchrl_ebm.maze import maze_layout
+
+
+def test_point_fast_step_matches_env_step():
+    """The inlined kinematic step is PointEnv.step's physics, walls included."""
+    sim = LocomazeSimulator("pointmaze-medium-navigate")
+    env = gymnasium.make("pointmaze-medium-v0", terminate_at_goal=False)
+    env.reset(seed=0)
+    ref = env.unwrapped
+    sim.reset((0.3, -0.2), (20.0, 20.0), seed=1)
+    ref.set_state(sim.data.qpos.copy(), sim.data.qvel.copy())
+    rng = np.random.default_rng(0)
+    for t in range(400):
+        # push along a fixed direction for a while so the point hits walls
+        action = np.clip(np.array([math.cos(t // 40), math.sin(t // 40)]) + rng.normal(0, 0.3, 2), -1, 1)
+        sim.step(action)
+        ob, *_ = env.step(action)
+        np.testing.assert_array_equal(sim.observation(), ob)
+    env.close()
+
+
+def _reference_episode(task_name, seed, episode_index, episode_length):
+    """OGBench's generate_locomaze.py loop on the real gymnasium env (RNG draws in our order)."""
+    task = get_task(task_name)
+    layout = maze_layout(task.maze)
+    env = gymnasium.make(task.env_id, terminate_at_goal=False, max_episode_steps=episode_length + 1)
+    base = env.unwrapped
+    rng = _episode_rng(seed, episode_index)
+    init_ij = layout.free_cells[rng.integers(len(layout.free_cells))]
+    if task.dataset_type == "stitch":
+        dist = layout.distance_table[init_ij]
+        ring = [tuple(c) for c in np.argwhere(dist == STITCH_GOAL_HOPS)]
+        goal_ij = ring[rng.integers(len(ring))] if ring else init_ij
+    else:
+        goal_ij = layout.vertex_cells[rng.integers(len(layout.vertex_cells))]
+
+    def noisy(ij):
+        x, y = base.ij_to_xy(ij)
+        return x + rng.uniform(-1, 1) * base._maze_unit / 4, y + rng.uniform(-1, 1) * base._maze_unit / 4
+
+    init_xy, goal_xy = noisy(init_ij), noisy(goal_ij)
+    reset_seed = rng.integers(2**31)
+    ob, _ = env.reset(seed=int(reset_seed), options=dict(task_info=dict(init_ij=init_ij, goal_ij=goal_ij)))
+    base.set_goal(goal_xy=np.array(goal_xy))
+    base.set_xy(np.array(init_xy))
+    ob = base.get_ob()
+    n_rows = episode_length + 1
+    noise = rng.normal(0.0, task.action_noise, size=(n_rows, 2))
+    if task.dataset_type == "explore":
+        dirs = rng.standard_normal((n_rows // EXPLORE_DIRECTION_PERIOD + 1, 2))
+    rows = {k: [] for k in ("observations", "actions", "terminals", "qpos", "qvel")}
+    done, step = False, 0
+    while not done:
+        if task.dataset_type == "explore":
+            if step % EXPLORE_DIRECTION_PERIOD == 0:
+                d = dirs[step // EXPLORE_DIRECTION_PERIOD]
+                cur_dir = d / (np.linalg.norm(d) + 1e-6)
+            subgoal_dir = cur_dir
+        else:
+            subgoal_xy, _ = base.get_oracle_subgoal(base.get_xy(), base.cur_goal_xy)
+            subgoal_dir = subgoal_xy - base.get_xy()
+            subgoal_dir = subgoal_dir / (np.linalg.norm(subgoal_dir) + 1e-6)
+        action = np.clip(subgoal_dir + noise[step], -1, 1)
+        next_ob, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+        if info["success"] and task.dataset_type == "navigate":
+            new_goal = layout.vertex_cells[rng.integers(len(layout.vertex_cells))]
+            base.set_goal(goal_xy=np.array(noisy(new_goal)))
+        rows["observations"].append(ob)
+        rows["actions"].append(action)
+        rows["terminals"].append(done)
+        rows["qpos"].append(info["prev_qpos"])
+        rows["qvel"].append(info["prev_qvel"])
+        ob = next_ob
+        step += 1
+    env.close()
+    return {k: np.array(v, dtype=bool if k == "terminals" else np.float32) for k, v in rows.items()}
+
+
+@pytest.mark.parametrize("task_name", ["pointmaze-medium-navigate", "pointmaze-large-stitch", "pointmaze-medium-explore"])
+def test_collect_episode_matches_ogbench_loop(task_name):
+    task = get_task(task_name)
+    sim = LocomazeSimulator(task)
+    ours = collect_episode(
+        sim, maze_layout(task.maze), PointDirectionPolicy(), dataset_type=task.dataset_type, episode_length=300,
+        noise=task.action_noise, goal_tolerance=task.goal_tolerance, seed=7, episode_index=5,
+    )
+    ref = _reference_episode(task_name, 7, 5, 300)
+    assert ours.observations.shape == (301, 2) and ref["observations"].shape == (301, 2)
+    np.testing.assert_allclose(ours.observations, ref["observations"], atol=1e-5)
+    np.testing.assert_allclose(ours.actions, ref["actions"], atol=1e-5)
+    np.testing.assert_allclose(ours.qpos, ref["qpos"], atol=1e-5)
+    # row 0's qvel is the reset noise, drawn a different number of times by OGBench's double reset
+    np.testing.assert_allclose(ours.qvel[1:], ref["qvel"][1:], atol=1e-5)
+    np.testing.assert_array_equal(ours.terminals, ref["terminals"])
+
+
+def test_navigate_episode_reaches_goals():
+    """Sanity of the data: the noisy oracle reaches several goals in an episode and moves ~0.2/step."""
+    task = get_task("pointmaze-medium-navigate")
+    ep = collect_episode(
+        LocomazeSimulator(task), maze_layout("medium"), PointDirectionPolicy(), dataset_type="navigate",
+        episode_length=1000, noise=0.5, goal_tolerance=1.0, seed=0, episode_index=0,
+    )
+    step = np.linalg.norm(np.diff(ep.observations, axis=0), axis=-1)
+    assert 0.05 < step.mean() < 0.2 + 1e-6
+    # the trajectory spans several cells of the maze
+    cells = {maze_layout("medium").xy_to_ij(xy) for xy in ep.observations}
+    assert len(cells) >= 8
+
+
+def test_generated_files_load_with_ogbench(small_navigate):
+    train_path, val_path = small_navigate
+    with np.load(train_path) as f:
+        assert set(f.files) == {"observations", "actions", "terminals", "qpos", "qvel"}
+        assert f["observations"].dtype == np.float32 and f["terminals"].dtype == bool
+        assert f["observations"].shape == (20 * 201, 2)
+        assert int(f["terminals"].sum()) == 20
+        assert np.abs(f["actions"]).max() <= 1.0
+    regular = ogbench.load_dataset(str(train_path))
+    assert regular["observations"].shape == (20 * 200, 2)
+    assert regular["next_observations"].shape == (20 * 200, 2)
+    compact = ogbench.load_dataset(str(train_path), compact_dataset=True)
+    assert compact["valids"].sum() == 20 * 200
+    val = ogbench.load_dataset(str(val_path))
+    assert val["observations"].shape == (2 * 200, 2)
+    # the env+dataset entry point users know works on our files too
+    env, tr, va = ogbench.make_env_and_datasets("pointmaze-medium-navigate-v0", dataset_path=str(train_path))
+    assert tr["observations"].shape[0] == 4000 and va["observations"].shape[0] == 400
+    env.close()
+    meta = json.loads(train_path.with_suffix(".json").read_text())
+    assert meta["seed"] == 3 and meta["num_episodes"] == 20 and meta["val_episodes"] == 2
+
+
+def test_workers_and_seeds(tmp_path):
+    kw = dict(num_episodes=4, episode_length=40, progress=False)
+    one = generate_dataset("pointmaze-medium-stitch", tmp_path / "a", seed=1, workers=1, **kw)
+    two = generate_dataset("pointmaze-medium-stitch", tmp_path / "b", seed=1, workers=2, **kw)
+    other = generate_dataset("pointmaze-medium-stitch", tmp_path / "c", seed=2, workers=1, **kw)
+    with np.load(one[0]) as a, np.load(two[0]) as b, np.load(other[0]) as c:
+        for k in a.files:
+            np.testing.assert_array_equal(a[k], b[k])
+        assert not np.array_equal(a["observations"], c["observations"])
+
+
+def test_existing_files_are_kept_unless_overwrite(tmp_path):
+    kw = dict(num_episodes=2, episode_length=10, workers=1, progress=False)
+    train, _ = generate_dataset("pointmaze-medium-navigate", tmp_path, seed=0, **kw)
+    first = train.read_bytes()
+    generate_dataset("pointmaze-medium-navigate", tmp_path, seed=1, **kw)
+    assert train.read_bytes() == first
+    generate_dataset("pointmaze-medium-navigate", tmp_path, seed=1, overwrite=True, **kw)
+    assert train.read_bytes() != first
+
+
+def test_antmaze_needs_an_expert_and_writes_nothing(tmp_path):
+    with pytest.raises(OGBenchInputError, match="expert"):
+        generate_dataset("antmaze-medium-navigate", tmp_path, num_episodes=1, episode_length=5, progress=False)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("kwargs, match", [({"num_episodes": 0}, "num_episodes"), ({"episode_length": -1}, "episode_length"),
+                                           ({"noise": float("nan")}, "noise")])
+def test_bad_generation_config(tmp_path, kwargs, match):
+    with pytest.raises(OGBenchInputError, match=match):
+        generate_dataset("pointmaze-medium-navigate", tmp_path, progress=False, **kwargs)
