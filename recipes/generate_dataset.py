@@ -1,0 +1,38 @@
+"""Generate an OGBench navigation dataset (train + -val .npz files) on this machine.
+
+    python recipes/generate_dataset.py task=pointmaze-medium-navigate
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import hydra
+from omegaconf import DictConfig
+
+from torchrl_ebm.data.generation import dataset_paths, generate_dataset
+
+
+@hydra.main(config_path="config", config_name="generate_dataset", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    start = time.perf_counter()
+    if not cfg.overwrite and all(p.exists() for p in dataset_paths(cfg.task, cfg.data_dir)):
+        print("dataset files already exist; pass overwrite=true to regenerate")
+    train_path, val_path = generate_dataset(
+        cfg.task,
+        cfg.data_dir,
+        seed=cfg.seed,
+        num_episodes=cfg.num_episodes,
+        episode_length=cfg.episode_length,
+        noise=cfg.noise,
+        workers=cfg.workers,
+        overwrite=cfg.overwrite,
+    )
+    meta_path = train_path.with_suffix(".json")
+    meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+    print(f"train: {train_path}\nval:   {val_path}")
+    print(f"wall time: {time.perf_counter() - start:.1f} s  (metadata: {json.dumps(meta)})")
+
+
+if __name__ == "__main__":
+    main()
