@@ -1,0 +1,17 @@
+"""Networks as (TensorDict) modules: MLP blocks, ensembles, the Hilbert encoder, HILP's skill networks."""
+from torchrl_ebm.modules.ensemble import StackedEnsemble
+from torchrl_ebm.modules.hilbert import hilbert_value, HilbertEncoder
+from torchrl_ebm.modules.mlp import make_mlp, xavier_uniform_init_
+from torchrl_ebm.modules.skill import make_skill_actor, make_skill_critic, make_skill_value, SkillCritic
+
+__all__ = [
+    "make_mlp",
+    "xavier_uniform_init_",
+    "StackedEnsemble",
+    "HilbertEncoder",
+    "hilbert_value",
+    "make_skill_actor",
+    "make_skill_critic",
+    "make_skill_value",
+    "SkillCritic",
+]

@@ -1,0 +1,85 @@
+"""MLP blocks in OGBench/HILP's layout, built from torchrl's :class:`~torchrl.modules.MLP`."""
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+from torchrl.modules import MLP
+
+__all__ = ["make_mlp", "xavier_uniform_init_"]
+
+_ACTIVATIONS = {"gelu": nn.GELU, "relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
+
+
+def make_mlp(
+    in_features: int,
+    out_features: int,
+    num_cells: Sequence[int],
+    *,
+    layer_norm: bool = True,
+    activation: str = "gelu",
+    activate_last_layer: bool = False,
+    final_init_scale: float | None = None,
+) -> MLP:
+    """An MLP with OGBench's layer order ``Linear -> activation -> LayerNorm`` per hidden layer.
+
+    torchrl's ``MLP`` orders a hidden layer as ``Linear -> norm -> activation``; passing the
+    activation as ``norm_class`` and LayerNorm as ``activation_class`` yields OGBench's
+    ``Dense -> GELU -> LayerNorm`` exactly (``jaxrl_m``'s ``LayerNormMLP``). Weights are
+    Xavier-uniform, biases zero (OGBench's ``variance_scaling(1, fan_avg, uniform)``).
+
+    Args:
+        in_features, out_features: input and output sizes.
+        num_cells: hidden widths, e.g. ``(512, 512, 512)``.
+
+    Keyword Args:
+        layer_norm: LayerNorm after each hidden activation.
+        activation: ``"gelu"`` (OGBench) or ``"relu"`` (HILP's actor trunk), ...
+        activate_last_layer: also activate (and normalise) the output layer.
+        final_init_scale: scale the last layer's init (OGBench's actor head: 1e-2).
+
+    Examples:
+        >>> net = make_mlp(2, 32, (64, 64))
+        >>> net(torch.zeros(5, 2)).shape
+        torch.Size([5, 32])
+    """
+    if activation not in _ACTIVATIONS:
+        raise ValueError(f"activation must be one of {sorted(_ACTIVATIONS)}, got {activation!r}")
+    num_cells = [int(c) for c in num_cells]
+    act = _ACTIVATIONS[activation]
+    if layer_norm and num_cells:
+        widths = num_cells + ([out_features] if activate_last_layer else [])
+        net = MLP(
+            in_features=in_features,
+            out_features=out_features,
+            num_cells=num_cells,
+            norm_class=act,
+            activation_class=nn.LayerNorm,
+            activation_kwargs=[{"normalized_shape": w, "eps": 1e-6} for w in widths],  # flax LayerNorm eps
+            activate_last_layer=activate_last_layer,
+        )
+    else:
+        net = MLP(
+            in_features=in_features,
+            out_features=out_features,
+            num_cells=num_cells,
+            activation_class=act,
+            activate_last_layer=activate_last_layer,
+        )
+    xavier_uniform_init_(net)
+    if final_init_scale is not None:
+        last = [m for m in net.modules() if isinstance(m, nn.Linear)][-1]
+        with torch.no_grad():
+            last.weight.mul_(final_init_scale)
+    return net
+
+
+def xavier_uniform_init_(module: nn.Module) -> nn.Module:
+    """Xavier-uniform weights and zero biases for every ``nn.Linear`` in ``module`` (in place)."""
+    for m in module.modules():
+        if isinstance(m, nn.Linear):
+            nn.init.xavier_uniform_(m.weight)
+            if m.bias is not None:
+                nn.init.zeros_(m.bias)
+    return module

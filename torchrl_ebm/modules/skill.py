@@ -1,0 +1,134 @@
+"""HILP's skill-conditioned networks: actor pi(a | s, z), critic Q(s, z, a) (ensemble), value V(s, z)."""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict.nn.distributions import AddStateIndependentNormalScale
+from tensordict.utils import NestedKey
+from torch import nn
+from torchrl.data import Bounded
+from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
+
+from torchrl_ebm.modules.ensemble import StackedEnsemble
+from torchrl_ebm.modules.mlp import make_mlp
+
+__all__ = ["make_skill_actor", "make_skill_critic", "make_skill_value", "SkillCritic"]
+
+LOG_STD_MIN = -5.0
+
+
+def make_skill_actor(
+    observation_dim: int,
+    skill_dim: int,
+    action_dim: int,
+    *,
+    num_cells: Sequence[int] = (512, 512, 512),
+    observation_key: NestedKey = "observation",
+    skill_key: NestedKey = "skill",
+    action_key: NestedKey = "action",
+) -> ProbabilisticActor:
+    """HILP's skill actor as a ``ProbabilisticActor``: Gaussian ``N(mu(s, z), diag(sigma^2))``.
+
+    Trunk: ReLU MLP with the last hidden layer activated, no LayerNorm (``jaxrl_m`` ``Policy``);
+    mean head initialised at 1e-2 scale; a learnable state-independent log-std initialised at 0
+    (floored at exp(-5); HILP also caps log-std at 2, which AWR never approaches). No tanh:
+    deterministic actions are the mean, which the env clips to [-1, 1].
+
+    In keys ``observation_key``, ``skill_key``; writes ``loc``, ``scale``, ``action_key``.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> actor = make_skill_actor(2, 8, 2, num_cells=(16,))
+        >>> td = actor(TensorDict(observation=torch.zeros(3, 2), skill=torch.zeros(3, 8), batch_size=[3]))
+        >>> td["action"].shape
+        torch.Size([3, 2])
+    """
+    trunk = nn.Sequential(
+        make_mlp(observation_dim + skill_dim, num_cells[-1], num_cells[:-1], layer_norm=False, activation="relu",
+                 activate_last_layer=True),
+    )
+    head = nn.Linear(num_cells[-1], action_dim)
+    nn.init.xavier_uniform_(head.weight)
+    head.weight.data.mul_(1e-2)
+    nn.init.zeros_(head.bias)
+    loc_net = _Concat(nn.Sequential(trunk, head))
+    module = TensorDictSequential(
+        TensorDictModule(loc_net, in_keys=[observation_key, skill_key], out_keys=["loc_raw"]),
+        TensorDictModule(
+            AddStateIndependentNormalScale(action_dim, scale_mapping="exp", scale_lb=math.exp(LOG_STD_MIN)),
+            in_keys=["loc_raw"],
+            out_keys=["loc", "scale"],
+        ),
+    )
+    return ProbabilisticActor(
+        module,
+        in_keys=["loc", "scale"],
+        out_keys=[action_key],
+        spec=Bounded(-1.0, 1.0, shape=(action_dim,)),
+        distribution_class=IndependentNormal,
+        return_log_prob=False,
+    )
+
+
+class _Concat(nn.Module):
+    """Concatenates its inputs on the last dim, then applies ``net``."""
+
+    def __init__(self, net: nn.Module):
+        super().__init__()
+        self.net = net
+
+    def forward(self, *inputs):
+        import torch
+
+        return self.net(torch.cat(inputs, -1))
+
+
+class SkillCritic(nn.Module):
+    """An ensemble of Q(s, z, a) LN-MLPs: ``(obs, skill, action) -> [*B, E]`` (one value per member)."""
+
+    def __init__(self, observation_dim, skill_dim, action_dim, *, num_cells=(512, 512, 512), ensemble_size=2):
+        super().__init__()
+        self.ensemble = StackedEnsemble(
+            lambda: _Concat(make_mlp(observation_dim + skill_dim + action_dim, 1, num_cells)), ensemble_size
+        )
+
+    def forward(self, observation, skill, action):
+        return self.ensemble(observation, skill, action).squeeze(-1).movedim(0, -1)
+
+
+def make_skill_critic(
+    observation_dim: int,
+    skill_dim: int,
+    action_dim: int,
+    *,
+    num_cells: Sequence[int] = (512, 512, 512),
+    ensemble_size: int = 2,
+    observation_key: NestedKey = "observation",
+    skill_key: NestedKey = "skill",
+    action_key: NestedKey = "action",
+) -> TensorDictModule:
+    """HILP's skill critic: ``ensemble_size`` LN-MLP Q-networks, writing ``state_action_value [*B, E]``."""
+    return TensorDictModule(
+        SkillCritic(observation_dim, skill_dim, action_dim, num_cells=num_cells, ensemble_size=ensemble_size),
+        in_keys=[observation_key, skill_key, action_key],
+        out_keys=["state_action_value"],
+    )
+
+
+def make_skill_value(
+    observation_dim: int,
+    skill_dim: int,
+    *,
+    num_cells: Sequence[int] = (512, 512, 512),
+    observation_key: NestedKey = "observation",
+    skill_key: NestedKey = "skill",
+) -> ValueOperator:
+    """HILP's skill value V(s, z): one LN-MLP, writing ``state_value [*B, 1]``."""
+    return ValueOperator(
+        _Concat(make_mlp(observation_dim + skill_dim, 1, num_cells)),
+        in_keys=[observation_key, skill_key],
+        out_keys=["state_value"],
+    )
