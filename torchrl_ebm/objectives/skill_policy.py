@@ -180,7 +180,7 @@ class SkillPolicyLoss(LossModule):
                 "loss_qvalue": loss_qvalue,
                 "loss_actor": loss_actor,
                 "skill/reward_mean": reward.mean(),
-                "skill/reward_std": reward.std(),
+                "skill/reward_std": reward.std(correction=0),
                 "skill/v_mean": v.detach().mean(),
                 "skill/q_mean": q.detach().mean(),
                 "skill/adv_mean": adv.mean(),

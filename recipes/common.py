@@ -1,0 +1,81 @@
+"""Helpers shared by the recipes: seeding, datasets, loggers, metric averaging, config checks."""
+from __future__ import annotations
+
+import json
+import random
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from torchrl.record.loggers import get_logger
+
+from torchrl_ebm.data import GoalConditionedReplayBuffer, GoalSampling, OGBenchExperienceReplay
+from torchrl_ebm.errors import OGBenchInputError
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def make_goal_buffers(cfg: DictConfig, *, batch_size: int, actor_goals: GoalSampling | None = None):
+    """Train and validation :class:`GoalConditionedReplayBuffer` for ``cfg.task``."""
+    kw = dict(data_dir=cfg.data.data_dir, root=cfg.data.cache_dir)
+    train = OGBenchExperienceReplay(cfg.task, split="train", generate_if_missing=cfg.data.generate_if_missing, **kw)
+    val = OGBenchExperienceReplay(cfg.task, split="val", generate_if_missing=cfg.data.generate_if_missing, **kw)
+    goals = GoalSampling(**OmegaConf.to_container(cfg.data.goals))
+    buffers = [
+        GoalConditionedReplayBuffer(storage=ds._storage, batch_size=batch_size, value_goals=goals,
+                                    actor_goals=actor_goals)
+        for ds in (train, val)
+    ]
+    return train, buffers[0], buffers[1]
+
+
+def make_logger(cfg: DictConfig, run_dir: Path):
+    if not cfg.logger.backend:
+        return None
+    return get_logger(cfg.logger.backend, logger_name=str(run_dir), experiment_name="logs")
+
+
+class MetricMeans:
+    """Accumulates detached scalar tensors without host syncs; ``.pop()`` returns floats."""
+
+    def __init__(self):
+        self._sums: dict[str, torch.Tensor] = {}
+        self._count = 0
+
+    def add(self, metrics) -> None:
+        for k, v in metrics.items():
+            v = v.detach()
+            self._sums[k] = self._sums[k] + v if k in self._sums else v.clone()
+        self._count += 1
+
+    def pop(self) -> dict[str, float]:
+        out = {k: (v / max(self._count, 1)).item() for k, v in self._sums.items()}
+        self._sums, self._count = {}, 0
+        return out
+
+
+def log_metrics(logger, metrics: dict[str, float], step: int) -> None:
+    if logger is not None:
+        for k, v in metrics.items():
+            logger.log_scalar(k, v, step=step)
+
+
+def resume_signature(cfg: DictConfig, keys=("task", "seed", "data", "model", "loss", "optim")) -> str:
+    """The config entries that must not change when a run is resumed (plus the batch size)."""
+    sub = {k: OmegaConf.to_container(cfg[k], resolve=True) if isinstance(cfg[k], DictConfig) else cfg[k] for k in keys}
+    sub["batch_size"] = cfg.train.batch_size
+    return json.dumps(sub, sort_keys=True)
+
+
+def check_resume(saved_signature: str, cfg: DictConfig, checkpoint: Path) -> None:
+    if saved_signature != resume_signature(cfg):
+        raise OGBenchInputError(
+            f"{checkpoint}: this checkpoint was written with a different config "
+            f"(task/seed/data/model/loss/optim/batch size); resume with the original config, pass "
+            f"train.resume=false to start over, or choose another hydra.run.dir"
+        )

@@ -1,0 +1,6 @@
+# Fits a 2-core CPU: well under an hour for pointmaze-medium-navigate.
+name: cpu
+hidden: [256, 256, 256]
+batch_size: 256
+steps: 50000
+eval_interval: 25000

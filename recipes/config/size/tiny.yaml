@@ -1,0 +1,6 @@
+# For tests and smoke runs: seconds, not minutes.
+name: tiny
+hidden: [32, 32]
+batch_size: 64
+steps: 20
+eval_interval: 0

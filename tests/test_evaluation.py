@@ -1,0 +1,91 @@
+import numpy as np
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from torchrl_ebm.evaluation import evaluate_goal_policy, latent_maze_distance_correlation, task_start_xys
+from torchrl_ebm.maze import maze_layout
+from torchrl_ebm.modules import HilbertEncoder, make_skill_actor
+from torchrl_ebm.planning import make_hilp_policy, MidpointPlanner, unit_direction
+
+
+class _Oracle(nn.Module):
+    """The data-collection oracle without noise: a near-perfect goal-reaching policy."""
+
+    def forward(self, observation, goal):
+        layout = maze_layout("medium")
+        out = []
+        for xy, g in zip(observation.numpy(), goal.numpy()):
+            if layout.xy_to_ij(xy) == layout.xy_to_ij(g):
+                d = (g - xy) / (np.linalg.norm(g - xy) + 1e-6)
+            else:
+                d = np.array(layout.oracle_direction(xy, g))
+            out.append(d)
+        return torch.as_tensor(np.stack(out), dtype=torch.float32)
+
+
+class _Still(nn.Module):
+    def forward(self, observation, goal):
+        return torch.zeros_like(observation)
+
+
+def test_oracle_succeeds_and_standing_still_fails():
+    oracle = TensorDictModule(_Oracle(), in_keys=["observation", "goal"], out_keys=["action"])
+    res = evaluate_goal_policy(oracle, "pointmaze-medium-navigate", episodes_per_task=2, seed=0,
+                               max_episode_steps=400, progress=False)
+    assert res["overall"] == 1.0 and set(res["per_task"]) == {f"task{k}" for k in range(1, 6)}
+    assert all(0 < v < 400 for v in res["episode_lengths"].values())
+    # finished episodes are not stepped again
+    assert res["env_steps"] == sum(res["episode_lengths"].values()) * 2
+    still = TensorDictModule(_Still(), in_keys=["observation", "goal"], out_keys=["action"])
+    res = evaluate_goal_policy(still, "pointmaze-medium-navigate", episodes_per_task=1, task_ids=[1, 3],
+                               max_episode_steps=30, progress=False)
+    assert res["overall"] == 0.0 and res["episode_lengths"] == {"task1": 30.0, "task3": 30.0}
+
+
+def test_unit_direction():
+    a, b = torch.zeros(3, 4), torch.randn(3, 4)
+    torch.testing.assert_close(unit_direction(a, b).norm(dim=-1), torch.ones(3))
+    assert torch.equal(unit_direction(a, a), torch.zeros(3, 4))
+
+
+def test_midpoint_planner_on_a_line():
+    candidates = torch.stack([torch.arange(11.0), torch.zeros(11)], -1)
+    one = MidpointPlanner(candidates, num_recursions=1, num_knns=1)
+    z = one(torch.tensor([[0.0, 0.0]]), torch.tensor([[10.0, 0.0]]))
+    torch.testing.assert_close(z, torch.tensor([[5.0, 0.0]]))  # minimax midpoint
+    two = MidpointPlanner(candidates, num_recursions=2, num_knns=3)
+    # 1st: the 3 best of max(|w|, |w - 10|) are 4, 5, 6 -> mean 5; 2nd: around 2.5 -> {2, 3} and a tie-break
+    z = two(torch.tensor([[0.0, 0.0]]), torch.tensor([[10.0, 0.0]]))
+    assert 2.0 <= z[0, 0].item() <= 3.0
+
+
+def test_hilp_policy_skill_is_normalised_latent_direction():
+    torch.manual_seed(0)
+    enc = HilbertEncoder(2, latent_dim=8, num_cells=(16,))
+    actor = make_skill_actor(2, 8, 2, num_cells=(16,))
+    policy = make_hilp_policy(enc, actor)
+    td = TensorDict(observation=torch.randn(6, 2), goal=torch.randn(6, 2), batch_size=[6])
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        out = policy(td.clone())
+        expected = enc.encode(td["goal"]) - enc.encode(td["observation"])
+        torch.testing.assert_close(out["skill"], expected / expected.norm(dim=-1, keepdim=True))
+        torch.testing.assert_close(out["action"], out["loc"])  # deterministic = mean
+        torch.testing.assert_close(out["latent"], enc.encode(td["observation"]))
+
+
+def test_latent_maze_correlation_of_an_ideal_encoder():
+    """An encoder whose latent is the xy position correlates well (but not perfectly) with BFS distance."""
+    enc = HilbertEncoder(2, latent_dim=2, num_cells=(), ensemble_size=1)
+    with torch.no_grad():
+        enc.ensemble.params[0]["0", "weight"].copy_(torch.eye(2))
+        enc.ensemble.params[0]["0", "bias"].zero_()
+    layout = maze_layout("medium")
+    cells = torch.tensor([layout.ij_to_xy(c) for c in layout.free_cells])
+    obs = (cells.repeat(20, 1) + torch.rand(20 * len(cells), 2) * 2 - 1).float()
+    res = latent_maze_distance_correlation(enc, obs, "pointmaze-medium-navigate")
+    assert len(res["per_reference"]) == 5 and 0.3 < res["spearman"] < 0.99
+    starts = task_start_xys("pointmaze-medium-navigate")
+    assert starts[0] == (0.0, 0.0) and starts[1] == (0.0, 20.0)

@@ -1,0 +1,65 @@
+import math
+
+import torch
+from tensordict import TensorDict
+from torch import nn
+
+from torchrl_ebm.modules import HilbertEncoder, hilbert_value, make_mlp, make_skill_actor, make_skill_critic, \
+    make_skill_value, StackedEnsemble
+
+
+def test_mlp_layer_order_matches_ogbench():
+    net = make_mlp(3, 4, (8, 8))
+    kinds = [type(m).__name__ for m in net]
+    assert kinds == ["Linear", "GELU", "LayerNorm", "Linear", "GELU", "LayerNorm", "Linear"]
+    assert all(torch.all(m.bias == 0) for m in net if isinstance(m, nn.Linear))
+    no_ln = make_mlp(3, 4, (8,), layer_norm=False, activation="relu", activate_last_layer=True)
+    assert [type(m).__name__ for m in no_ln] == ["Linear", "ReLU", "Linear", "ReLU"]
+
+
+def test_ensemble_members_differ_and_vmap_equals_loop():
+    torch.manual_seed(0)
+    ens = StackedEnsemble(lambda: make_mlp(3, 2, (16,)), 3)
+    x = torch.randn(7, 3)
+    out = ens(x)
+    assert out.shape == (3, 7, 2)
+    assert not torch.allclose(out[0], out[1])  # independent inits
+    ens.use_vmap = False
+    torch.testing.assert_close(ens(x), out)
+    torch.testing.assert_close(ens.member(2, x), out[2])
+
+
+def test_ensemble_parameters_are_stacked_and_trainable():
+    ens = StackedEnsemble(lambda: nn.Linear(3, 2), 2)
+    names = dict(ens.named_parameters())
+    assert {p.shape for p in names.values()} == {torch.Size([2, 2, 3]), torch.Size([2, 2])}
+    ens(torch.randn(4, 3)).sum().backward()
+    assert all(p.grad is not None for p in ens.parameters())
+
+
+def test_hilbert_encoder_shapes_and_value():
+    enc = HilbertEncoder(2, latent_dim=8, num_cells=(16, 16), ensemble_size=2)
+    obs = torch.randn(5, 2)
+    z = enc(obs)
+    assert z.shape == (2, 5, 8)
+    torch.testing.assert_close(enc.encode(obs), z[0])
+    torch.testing.assert_close(enc.encode(obs, member=1), z[1])
+    td = enc.latent_module(in_key="obs", out_key="z")(TensorDict(obs=obs, batch_size=[5]))
+    torch.testing.assert_close(td["z"], z[0])
+    a, b = torch.tensor([[0.0, 0.0]]), torch.tensor([[3.0, 4.0]])
+    assert hilbert_value(a, b).item() == -5.0
+    assert math.isclose(hilbert_value(a, a).item(), -1e-3, rel_tol=1e-5)  # sqrt(max(0, 1e-6))
+
+
+def test_skill_networks():
+    td = TensorDict(observation=torch.randn(4, 2), skill=torch.randn(4, 8), action=torch.rand(4, 2), batch_size=[4])
+    actor = make_skill_actor(2, 8, 2, num_cells=(16, 16))
+    out = actor(td.clone())
+    assert out["loc"].shape == (4, 2) and torch.allclose(out["scale"], torch.ones(4, 2))  # log-std init 0
+    assert out["loc"].abs().max() < 0.5  # 1e-2-scaled head
+    dist = actor.get_dist(td.clone())
+    assert dist.log_prob(td["action"]).shape == (4,)
+    q = make_skill_critic(2, 8, 2, num_cells=(16,), ensemble_size=2)(td.clone())
+    assert q["state_action_value"].shape == (4, 2)
+    v = make_skill_value(2, 8, num_cells=(16,))(td.clone())
+    assert v["state_value"].shape == (4, 1)

@@ -1,0 +1,5 @@
+"""Evaluation: OGBench rollouts with success rates, representation quality, result files."""
+from torchrl_ebm.evaluation.representation import latent_maze_distance_correlation, task_start_xys
+from torchrl_ebm.evaluation.rollout import evaluate_goal_policy
+
+__all__ = ["evaluate_goal_policy", "latent_maze_distance_correlation", "task_start_xys"]

@@ -1,0 +1,97 @@
+"""The OGBench evaluation protocol, batched: all tasks' episodes step together."""
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import step_mdp
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from tqdm.auto import tqdm
+
+from torchrl_ebm.envs.ogbench_env import make_task_batch_env, NUM_EVAL_TASKS
+from torchrl_ebm.errors import OGBenchInputError
+from torchrl_ebm.tasks import OGBenchTask, get_task
+
+__all__ = ["evaluate_goal_policy"]
+
+
+def evaluate_goal_policy(
+    policy: TensorDictModuleBase,
+    task: OGBenchTask | str,
+    *,
+    episodes_per_task: int = 50,
+    task_ids: Sequence[int] = tuple(range(1, NUM_EVAL_TASKS + 1)),
+    seed: int = 0,
+    max_episode_steps: int | None = None,
+    progress: bool = True,
+) -> dict:
+    """Success rates of a goal-conditioned policy on a task's evaluation tasks (OGBench protocol).
+
+    ``episodes_per_task`` episodes of each task run as one batched env (one policy call per step
+    for all episodes), with deterministic actions. An episode ends at the goal (OGBench's
+    ``terminate_at_goal``) or at the time limit; its success is ``success`` at its final step.
+    Finished episodes are not stepped again (torchrl partial steps).
+
+    Args:
+        policy: reads ``observation``, ``goal``; writes ``action``.
+        task: task name or :class:`~torchrl_ebm.tasks.OGBenchTask`.
+
+    Keyword Args:
+        episodes_per_task: N (OGBench: 50).
+        task_ids: evaluation tasks (default 1..5).
+        seed: worker ``w`` is seeded ``seed + w``.
+        max_episode_steps: override the task's episode length (1000).
+        progress: tqdm bar over env steps.
+
+    Returns:
+        ``{"per_task": {"task1": rate, ...}, "overall": mean over tasks, "episodes_per_task",
+        "episode_lengths": {"task1": mean length, ...}, "env_steps", "seconds"}``.
+    """
+    task = get_task(task)
+    if episodes_per_task < 1:
+        raise OGBenchInputError(f"episodes_per_task must be >= 1, got {episodes_per_task}")
+    steps = task.eval_episode_length if max_episode_steps is None else int(max_episode_steps)
+    worker_tasks = [int(k) for k in task_ids for _ in range(episodes_per_task)]
+    env = make_task_batch_env(task, worker_tasks, seed=seed, max_episode_steps=steps)
+    start = time.perf_counter()
+    n = len(worker_tasks)
+    finished = torch.zeros(n, dtype=torch.bool)
+    success = torch.zeros(n, dtype=torch.bool)
+    length = torch.full((n,), steps, dtype=torch.long)
+    env_steps = 0
+    try:
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            td: TensorDictBase = env.reset()
+            for t in tqdm(range(steps), desc=f"eval {task.name}", disable=not progress, leave=False):
+                td = policy(td)
+                td.set("action", td.get("action").clamp(-1.0, 1.0))
+                td.set("_step", (~finished).unsqueeze(-1))
+                td = env.step(td)
+                env_steps += int((~finished).sum())
+                done = td.get(("next", "done")).reshape(n) & ~finished
+                success |= done & td.get(("next", "success")).reshape(n)
+                length[done] = t + 1
+                finished |= done
+                if finished.all():
+                    break
+                td = step_mdp(td, keep_other=True)
+                td.pop("_step", None)
+    finally:
+        env.close()
+    ids = torch.tensor(worker_tasks)
+    per_task, lengths = {}, {}
+    for k in task_ids:
+        mask = ids == int(k)
+        per_task[f"task{int(k)}"] = success[mask].float().mean().item()
+        lengths[f"task{int(k)}"] = length[mask].float().mean().item()
+    return {
+        "per_task": per_task,
+        "overall": sum(per_task.values()) / len(per_task),
+        "episodes_per_task": episodes_per_task,
+        "episode_lengths": lengths,
+        "env_steps": env_steps,
+        "seconds": time.perf_counter() - start,
+    }
