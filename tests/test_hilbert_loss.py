@@ -76,7 +76,8 @@ def test_gradients_reach_online_encoder_only_and_input_untouched():
     assert set(td.keys(True)) == set(before.keys(True))
     online = dict(loss.encoder_network_params.items(True, True))
     # V depends on phi(s) - phi(g) only, so the output layer's bias never gets a gradient
-    output_bias = [k for k in online if k[-1] == "bias" and k[-2] == "2"]
+    last_layer = str(max(int(k[-2]) for k in online))
+    output_bias = [k for k in online if k[-1] == "bias" and k[-2] == last_layer]
     assert len(output_bias) == 1
     for k, p in online.items():
         if k in output_bias:

@@ -53,8 +53,10 @@ class HilbertRepresentationLoss(LossModule):
     Examples:
         >>> import torch
         >>> from tensordict import TensorDict
+        >>> from torchrl.objectives import SoftUpdate
         >>> enc = HilbertEncoder(2, latent_dim=4, num_cells=(8,))
         >>> loss = HilbertRepresentationLoss(enc)
+        >>> updater = SoftUpdate(loss, tau=0.005)  # call updater.step() after each optimiser step
         >>> td = TensorDict({"observation": torch.randn(6, 2), "goal": torch.randn(6, 2),
         ...     "next": {"observation": torch.randn(6, 2), "reward": -torch.ones(6, 1),
         ...              "terminated": torch.zeros(6, 1, dtype=torch.bool)}}, [6])

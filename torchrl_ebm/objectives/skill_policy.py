@@ -55,6 +55,20 @@ class SkillPolicyLoss(LossModule):
 
     Reads ``observation``, ``("next", "observation")``, ``action``. Returns ``loss_value``,
     ``loss_qvalue``, ``loss_actor`` and ``skill/*`` diagnostics.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.objectives import SoftUpdate
+        >>> from torchrl_ebm.modules import make_skill_actor, make_skill_critic, make_skill_value
+        >>> enc = HilbertEncoder(2, latent_dim=4, num_cells=(8,))
+        >>> loss = SkillPolicyLoss(make_skill_actor(2, 4, 2, num_cells=(8,)),
+        ...     make_skill_critic(2, 4, 2, num_cells=(8,)), make_skill_value(2, 4, num_cells=(8,)), enc)
+        >>> updater = SoftUpdate(loss, tau=0.005)
+        >>> td = TensorDict({"observation": torch.randn(5, 2), "action": torch.rand(5, 2),
+        ...     "next": {"observation": torch.randn(5, 2)}}, [5])
+        >>> sorted(k for k in loss(td).keys() if k.startswith("loss_"))
+        ['loss_actor', 'loss_qvalue', 'loss_value']
     """
 
     @dataclass
