@@ -1,7 +1,9 @@
 """Networks as (TensorDict) modules: MLP blocks, ensembles, the Hilbert encoder, HILP's skill networks."""
+from torchrl_ebm.modules.energy import composed_energy, TransitionEnergy
 from torchrl_ebm.modules.ensemble import StackedEnsemble
 from torchrl_ebm.modules.hilbert import hilbert_value, HilbertEncoder
 from torchrl_ebm.modules.mlp import make_mlp, xavier_uniform_init_
+from torchrl_ebm.modules.refine import refine, RefinementError, RefinementResult
 from torchrl_ebm.modules.skill import make_skill_actor, make_skill_critic, make_skill_value, SkillCritic
 
 __all__ = [
@@ -14,4 +16,9 @@ __all__ = [
     "make_skill_critic",
     "make_skill_value",
     "SkillCritic",
+    "TransitionEnergy",
+    "composed_energy",
+    "refine",
+    "RefinementResult",
+    "RefinementError",
 ]
