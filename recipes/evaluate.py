@@ -11,6 +11,7 @@ import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from ebm import load_ebm_model, make_ebm_policy
 from hilp import load_hilp_model
 from torchrl_ebm.checkpoint import atomic_write_text
 from torchrl_ebm.data import OGBenchExperienceReplay
@@ -18,13 +19,19 @@ from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.evaluation import evaluate_goal_policy
 from torchrl_ebm.planning import make_hilp_policy, MidpointPlanner
 
-POLICIES = ("hilp", "hilp_plan")
+POLICIES = ("hilp", "hilp_plan", "ebm")
 
 
 def build_policy(cfg: DictConfig, model: dict, task: str):
     if cfg.policy not in POLICIES:
         raise OGBenchInputError(f"unknown policy {cfg.policy!r}: expected one of {POLICIES}")
     planner = None
+    if cfg.policy == "ebm":
+        if not cfg.ebm_checkpoint or not Path(cfg.ebm_checkpoint).is_file():
+            raise OGBenchInputError(f"policy=ebm needs ebm_checkpoint=<ebm_model.pt>; got {cfg.ebm_checkpoint!r}")
+        ebm = load_ebm_model(cfg.ebm_checkpoint)
+        step_size = ebm["alpha"] if cfg.energy_planner.step_size is None else float(cfg.energy_planner.step_size)
+        return make_ebm_policy(model, ebm["energy"], steps=cfg.energy_planner.steps, step_size=step_size)
     if cfg.policy == "hilp_plan":
         ds = OGBenchExperienceReplay(task, data_dir=cfg.data.data_dir, root=cfg.data.cache_dir)
         idx = torch.randint(len(ds), (int(cfg.planning.states),))

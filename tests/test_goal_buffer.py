@@ -89,3 +89,22 @@ def test_on_generated_dataset(small_navigate, data_dir, tmp_path):
     # within a trajectory goals lie ahead, except random goals that happen to land in it (~1/20)
     assert (b["goal_index"][same_traj] >= b["index"][same_traj]).float().mean() > 0.95
     assert b["goal"].dtype == torch.float32
+
+
+def test_target_offset_rows_and_capping():
+    storage, td = _toy_storage((5, 7, 4))
+    rb = GoalConditionedReplayBuffer(storage=storage, batch_size=4096, target_offset=3, actor_goals=None,
+                                     value_goals=GoalSampling(0.0, 1.0, 0.0, geometric=True, discount=0.5))
+    b = rb.sample()
+    final = rb.final_index()[b["index"]]
+    expected = torch.minimum(b["index"] + 2, final)
+    ahead = b["goal_index"] > b["index"]
+    expected = torch.where(ahead, torch.minimum(expected, b["goal_index"] - 1), expected)
+    assert torch.equal(b["target_index"], expected)
+    # the target is s_{t+k}: the next observation of row target_index, same trajectory, never past the goal
+    assert torch.equal(b["target_observation"], td["next", "observation"][b["target_index"]])
+    assert torch.equal(td["traj_id"][b["target_index"]], b["traj_id"])
+    assert (b["target_index"][ahead] < b["goal_index"][ahead]).all()
+    uncapped = GoalConditionedReplayBuffer(storage=storage, batch_size=512, target_offset=1, cap_target_at_goal=False)
+    b = uncapped.sample()
+    assert torch.equal(b["target_observation"], b["next", "observation"])  # k = 1 is the next observation

@@ -1,7 +1,8 @@
 # Evaluate a trained agent with the OGBench protocol (5 tasks x N episodes, deterministic actions).
 #   python recipes/evaluate.py checkpoint=outputs/hilp/pointmaze-medium-navigate/cpu/seed0/hilp_model.pt
 checkpoint: ???          # a hilp_model.pt written by train_hilp.py
-policy: hilp             # hilp | hilp_plan (HILP's test-time midpoint planning)
+policy: hilp             # hilp | hilp_plan (HILP's midpoint planning) | ebm (energy planner)
+ebm_checkpoint: null     # policy=ebm: an ebm_model.pt written by train_ebm.py
 task: null               # null: the checkpoint's task
 episodes_per_task: 50
 max_episode_steps: null  # null: the task's 1000
@@ -10,6 +11,9 @@ output: null             # null: eval_<policy>.json next to the checkpoint
 data:                    # dataset states for hilp_plan's candidate subgoals
   data_dir: null
   cache_dir: null
+energy_planner:          # policy=ebm
+  steps: 3
+  step_size: null        # null: the learned alpha
 planning:
   states: 50000
   knns: 50

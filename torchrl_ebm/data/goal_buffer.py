@@ -8,6 +8,7 @@ from tensordict.utils import NestedKey
 from torchrl.data.replay_buffers import TensorDictReplayBuffer
 
 from torchrl_ebm.data.goal_sampling import GoalSampling, sample_goal_indices, trajectory_final_index
+from torchrl_ebm.errors import OGBenchInputError
 
 __all__ = ["GoalConditionedReplayBuffer", "OGBENCH_VALUE_GOALS", "OGBENCH_ACTOR_GOALS", "HILP_VALUE_GOALS"]
 
@@ -43,6 +44,11 @@ class GoalConditionedReplayBuffer(TensorDictReplayBuffer):
         reward_at_goal, reward_elsewhere: reward values (defaults 0 and -1).
         observation_key, goal_key, actor_goal_key: tensordict keys.
         end_key: the storage key that is True on each trajectory's last transition.
+        target_offset: if set (k >= 1), also write ``target_observation`` = ``s_{t+k}`` of the
+            same trajectory (the energy model's target) and ``target_index``.
+        cap_target_at_goal: cap the target at the value goal when that goal lies ahead in the
+            same trajectory.
+        target_key: key of the target observation.
         generator: a :class:`torch.Generator` for the goal draws (default: the global RNG).
         **kwargs: forwarded to :class:`~torchrl.data.TensorDictReplayBuffer` (``sampler``,
             ``batch_size``, ``transform``, ``prefetch``, ...).
@@ -74,10 +80,18 @@ class GoalConditionedReplayBuffer(TensorDictReplayBuffer):
         goal_key: NestedKey = "goal",
         actor_goal_key: NestedKey = "actor_goal",
         end_key: NestedKey = ("next", "done"),
+        target_offset: int | None = None,
+        cap_target_at_goal: bool = True,
+        target_key: NestedKey = "target_observation",
         generator: torch.Generator | None = None,
         **kwargs,
     ):
         super().__init__(**kwargs)
+        if target_offset is not None and int(target_offset) < 1:
+            raise OGBenchInputError(f"target_offset must be >= 1, got {target_offset}")
+        self.target_offset = None if target_offset is None else int(target_offset)
+        self.cap_target_at_goal = bool(cap_target_at_goal)
+        self.target_key = target_key
         self.value_goals = value_goals
         self.actor_goals = actor_goals
         self.reward_at_goal = float(reward_at_goal)
@@ -122,12 +136,30 @@ class GoalConditionedReplayBuffer(TensorDictReplayBuffer):
                 actor_index = sample_goal_indices(index, final, n, self.actor_goals, generator=self.generator)
             goal = observations[goal_index.to(observations.device)]
             actor_goal = observations[actor_index.to(observations.device)] if actor_index is not None else None
+            target = target_row = None
+            if self.target_offset is not None:
+                target_row = self.target_rows(index, final, goal_index)
+                next_observations = self._column(self._next(self.observation_key))
+                target = next_observations[target_row.to(next_observations.device)]
         data = self._collate_fn(data)
         with data.unlock_() if data.is_locked else contextlib.nullcontext():
             self._relabel(data, index, goal_index, goal, actor_index, actor_goal)
+            if target is not None:
+                data.set(self.target_key, target)
+                data.set("target_index", target_row.to(target.device))
             if self._transform is not None and len(self._transform):
                 data = self._transform(data)
         return data, info
+
+    def target_rows(self, index: torch.Tensor, final: torch.Tensor, goal_index: torch.Tensor) -> torch.Tensor:
+        """Rows whose *next* observation is ``s_{t + k}``, capped at the trajectory end and (when
+        ``cap_target_at_goal``) at a future goal of the same trajectory, so the target never lies
+        beyond the goal."""
+        row = torch.minimum(index + self.target_offset - 1, final)
+        if self.cap_target_at_goal:
+            ahead = (goal_index > index) & (goal_index <= final)
+            row = torch.where(ahead, torch.minimum(row, goal_index - 1), row)
+        return row
 
     def _relabel(self, data, index, goal_index, goal, actor_index, actor_goal) -> None:
         device = data.device if data.device is not None else goal.device

@@ -4,3 +4,5 @@ hidden: [512, 512, 512]
 batch_size: 1024
 steps: 1000000
 eval_interval: 100000
+energy_hidden: [512, 512, 512]
+ebm_steps: 1000000

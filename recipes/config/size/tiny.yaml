@@ -4,3 +4,5 @@ hidden: [32, 32]
 batch_size: 64
 steps: 20
 eval_interval: 0
+energy_hidden: [32]
+ebm_steps: 20

@@ -1,0 +1,74 @@
+# The energy-shaped transition model on top of a trained (frozen) HILP encoder and skill actor.
+#   python recipes/train_ebm.py hilp_checkpoint=outputs/hilp/pointmaze-medium-navigate/cpu/seed0/hilp_model.pt
+# The run folder sits next to the HILP checkpoint (<hilp run>/ebm_k<k>_seed<seed>); re-running resumes.
+defaults:
+  - size: cpu
+  - _self_
+
+hilp_checkpoint: ???       # hilp_model.pt from train_hilp.py (its task is used unless task= is given)
+task: null
+seed: 0
+device: cpu
+
+data:
+  data_dir: null
+  cache_dir: null
+  generate_if_missing: true
+  target_offset: 1          # k: z_target is the latent k steps ahead ("next-step latent": 1)
+  cap_target_at_goal: true
+  goals:                    # z_goal: a later state of the same trajectory (geometric, gamma 0.99)
+    p_current: 0.0
+    p_trajectory: 1.0
+    p_random: 0.0
+    geometric: true
+    discount: 0.99
+
+model:
+  energy_hidden: ${size.energy_hidden}
+
+loss:
+  alpha_init: 1.0
+  step_size_spread: 2.0     # per-row alpha ~ U[alpha/s, alpha*s]
+  min_steps: 2
+  max_steps: 3
+  langevin_noise: 0.0       # max Langevin std (randomised per iteration in [0, max])
+  init_noise: 0.1
+  loss_on: all              # all | final
+  composed_in_training: true
+  detach_between_steps: false
+  replay_fraction: 0.5
+  replay_capacity: 4096
+  contrastive_coef: 0.0
+  energy_reg_coef: 0.0
+
+optim:
+  lr: 3.0e-4
+  alpha_lr: 1.0e-2          # log-alpha learns faster than the network (EBT's lr multiplier)
+
+train:
+  steps: ${size.ebm_steps}
+  batch_size: ${size.batch_size}
+  log_interval: 500
+  val_interval: 5000
+  val_batches: 4
+  checkpoint_interval: 5000
+  resume: true
+  stop_after: null
+
+planner:
+  steps: 3                  # refinement steps per decision at test time
+  step_size: null           # null: the learned alpha
+
+eval:
+  episodes_per_task: 20
+  max_episode_steps: null
+  compare_hilp: true        # also evaluate the HILP policy with the same seeds
+
+logger:
+  backend: csv
+
+hydra:
+  run:
+    dir: ${dirname:${hilp_checkpoint}}/ebm_k${data.target_offset}_seed${seed}
+  job:
+    chdir: false

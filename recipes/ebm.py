@@ -1,0 +1,194 @@
+"""EBM recipe building blocks: the energy model on a frozen HILP encoder, its IO, and training."""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict.nn import TensorDictSequential
+from tqdm.auto import tqdm
+
+from common import check_resume, log_metrics, make_logger, MetricMeans, resume_signature, seed_everything
+from hilp import load_hilp_model
+from torchrl_ebm.checkpoint import atomic_write_text, load_checkpoint, rng_state, save_checkpoint, set_rng_state
+from torchrl_ebm.data import GoalConditionedReplayBuffer, GoalSampling, OGBenchExperienceReplay
+from torchrl_ebm.errors import OGBenchInputError
+from torchrl_ebm.evaluation import evaluate_goal_policy
+from torchrl_ebm.modules import TransitionEnergy
+from torchrl_ebm.objectives import EnergyShapingLoss
+from torchrl_ebm.planning import EnergyPlanner, make_hilp_policy, RefinementActor
+
+MODEL_FILE = "ebm_model.pt"
+
+
+def resolve_task(cfg: DictConfig) -> str:
+    if cfg.task:
+        return cfg.task
+    return load_checkpoint(cfg.hilp_checkpoint)["task"]
+
+
+def make_ebm_buffers(cfg: DictConfig, task: str):
+    kw = dict(data_dir=cfg.data.data_dir, root=cfg.data.cache_dir, generate_if_missing=cfg.data.generate_if_missing)
+    goals = GoalSampling(**OmegaConf.to_container(cfg.data.goals))
+    out = []
+    for split in ("train", "val"):
+        ds = OGBenchExperienceReplay(task, split=split, **kw)
+        out.append(GoalConditionedReplayBuffer(storage=ds._storage, batch_size=cfg.train.batch_size,
+                                               value_goals=goals, actor_goals=None,
+                                               target_offset=cfg.data.target_offset,
+                                               cap_target_at_goal=cfg.data.cap_target_at_goal))
+    return out
+
+
+def latent_encoder(encoder) -> TensorDictSequential:
+    """observation / target_observation / goal -> latent / target_latent / goal_latent (member 0)."""
+    return TensorDictSequential(
+        encoder.latent_module("observation", "latent"),
+        encoder.latent_module("target_observation", "target_latent"),
+        encoder.latent_module("goal", "goal_latent"),
+    )
+
+
+def save_ebm_model(path: Path, energy, loss: EnergyShapingLoss, cfg: DictConfig, task: str, step: int) -> None:
+    save_checkpoint(path, {
+        "task": task, "step": step, "hilp_checkpoint": str(Path(cfg.hilp_checkpoint).resolve()),
+        "latent_dim": energy.latent_dim, "energy_hidden": list(cfg.model.energy_hidden),
+        "energy": energy.state_dict(), "alpha": float(loss.alpha.detach()),
+        "target_offset": int(cfg.data.target_offset),
+    })
+
+
+def load_ebm_model(path: str | Path) -> dict:
+    """``{"energy", "alpha", "task", "step", "hilp_checkpoint", "target_offset"}``."""
+    blob = load_checkpoint(path)
+    energy = TransitionEnergy(blob["latent_dim"], num_cells=tuple(blob["energy_hidden"]))
+    energy.load_state_dict(blob["energy"])
+    energy.eval()
+    return {**{k: blob[k] for k in ("alpha", "task", "step", "hilp_checkpoint", "target_offset")}, "energy": energy}
+
+
+def make_ebm_policy(hilp: dict, energy, *, steps: int, step_size: float) -> RefinementActor:
+    return RefinementActor(EnergyPlanner(hilp["encoder"], energy, steps=steps, step_size=step_size), hilp["actor"])
+
+
+def evaluate_ebm(hilp: dict, energy, alpha: float, cfg: DictConfig, task: str, *, progress: bool = True) -> dict:
+    step_size = float(cfg.planner.step_size) if cfg.planner.step_size is not None else alpha
+    kw = dict(episodes_per_task=cfg.eval.episodes_per_task, seed=cfg.seed, max_episode_steps=cfg.eval.max_episode_steps,
+              progress=progress)
+    with torch.random.fork_rng():
+        out = {"ebm": evaluate_goal_policy(make_ebm_policy(hilp, energy, steps=cfg.planner.steps, step_size=step_size),
+                                           task, **kw),
+               "planner": {"steps": int(cfg.planner.steps), "step_size": step_size}}
+        if cfg.eval.compare_hilp:
+            out["hilp"] = evaluate_goal_policy(make_hilp_policy(hilp["encoder"], hilp["actor"]), task, **kw)
+    return out
+
+
+def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) -> dict:
+    """Train the energy model on the frozen HILP encoder; resumable. Writes ``ebm_model.pt`` and ``results.json``."""
+    run_dir = Path(run_dir)
+    if not Path(cfg.hilp_checkpoint).is_file():
+        raise OGBenchInputError(f"{cfg.hilp_checkpoint}: HILP checkpoint not found (train it with train_hilp.py)")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
+    task = resolve_task(cfg)
+    seed_everything(cfg.seed)
+    hilp = load_hilp_model(cfg.hilp_checkpoint)
+    encoder = hilp["encoder"].requires_grad_(False)  # frozen: never trained here
+    encode = latent_encoder(encoder)
+    train_rb, val_rb = make_ebm_buffers(cfg, task)
+
+    energy = TransitionEnergy(encoder.latent_dim, num_cells=tuple(cfg.model.energy_hidden))
+    lc = cfg.loss
+    loss = EnergyShapingLoss(energy, alpha_init=lc.alpha_init, step_size_spread=lc.step_size_spread,
+                             min_steps=lc.min_steps, max_steps=lc.max_steps, langevin_noise=lc.langevin_noise,
+                             init_noise=lc.init_noise, loss_on=lc.loss_on, composed_in_training=lc.composed_in_training,
+                             detach_between_steps=lc.detach_between_steps, replay_fraction=lc.replay_fraction,
+                             replay_capacity=lc.replay_capacity, contrastive_coef=lc.contrastive_coef,
+                             energy_reg_coef=lc.energy_reg_coef)
+    optimizer = torch.optim.Adam([
+        {"params": list(energy.parameters()), "lr": cfg.optim.lr},
+        {"params": [loss.log_alpha], "lr": cfg.optim.alpha_lr},
+    ])
+
+    ckpt_path = run_dir / "checkpoints" / "last.pt"
+    signature = resume_signature(cfg, keys=("hilp_checkpoint", "task", "seed", "data", "model", "loss", "optim"))
+    step = 0
+    if cfg.train.resume and ckpt_path.exists():
+        ckpt = load_checkpoint(ckpt_path)
+        if ckpt["signature"] != signature:
+            check_resume(ckpt["signature"], cfg, ckpt_path)  # raises with the standard message
+        loss.load_state_dict(ckpt["loss"])
+        optimizer.load_state_dict(ckpt["optimizer"])
+        if ckpt.get("replay") is not None and loss.replay_buffer is not None:
+            loss.replay_buffer.load_state_dict(ckpt["replay"])
+        step = ckpt["step"]
+        set_rng_state(ckpt["rng"])
+        print(f"resumed from {ckpt_path} at step {step}")
+
+    def checkpoint():
+        save_checkpoint(ckpt_path, {
+            "step": step, "signature": signature, "rng": rng_state(), "loss": loss.state_dict(),
+            "optimizer": optimizer.state_dict(),
+            "replay": loss.replay_buffer.state_dict() if loss.replay_buffer is not None else None,
+        })
+
+    def update(batch):
+        with torch.no_grad():
+            batch = encode(batch)
+        out = loss(batch)
+        total = sum(v for k, v in out.items() if k.startswith("loss_"))
+        optimizer.zero_grad(set_to_none=True)
+        total.backward()
+        optimizer.step()
+        return out.detach()
+
+    logger = make_logger(cfg, run_dir)
+    means = MetricMeans()
+    total_steps, start_step, start_time = int(cfg.train.steps), step, time.perf_counter()
+    bar = tqdm(total=total_steps, initial=step, desc=f"ebm {task}", disable=not progress)
+    while step < total_steps:
+        means.add(update(train_rb.sample()))
+        step += 1
+        bar.update(1)
+        if step % cfg.train.log_interval == 0 or step == total_steps:
+            metrics = means.pop()
+            metrics["time/steps_per_second"] = (step - start_step) / (time.perf_counter() - start_time)
+            log_metrics(logger, metrics, step)
+            bar.set_postfix(dist=f"{metrics['ebm/final_distance_fresh']:.3f}", cos=f"{metrics['ebm/direction_cosine']:.2f}")
+        if cfg.train.val_interval and (step % cfg.train.val_interval == 0 or step == total_steps):
+            with torch.random.fork_rng():
+                val = MetricMeans()
+                replay, loss.replay_buffer = loss.replay_buffer, None  # validation neither reads nor feeds it
+                try:
+                    for _ in range(cfg.train.val_batches):
+                        with torch.no_grad():
+                            vb = encode(val_rb.sample())
+                        val.add(loss(vb))
+                finally:
+                    loss.replay_buffer = replay
+            log_metrics(logger, {f"val/{k}": v for k, v in val.pop().items()}, step)
+        if step % cfg.train.checkpoint_interval == 0 or step == total_steps:
+            checkpoint()
+        if cfg.train.stop_after and step - start_step >= cfg.train.stop_after and step < total_steps:
+            checkpoint()
+            bar.close()
+            return {"stopped_at": step}
+    bar.close()
+
+    save_ebm_model(run_dir / MODEL_FILE, energy, loss, cfg, task, step)
+    final = evaluate_ebm(hilp, energy, float(loss.alpha.detach()), cfg, task, progress=progress)
+    for method in ("ebm", "hilp"):
+        if method in final:
+            log_metrics(logger, {f"eval/{method}/overall_success": final[method]["overall"]}, step)
+    results = {
+        "task": task, "method": "ebm", "seed": cfg.seed, "size": cfg.size.name, "steps": step,
+        "target_offset": int(cfg.data.target_offset), "alpha": float(loss.alpha.detach()),
+        "train_seconds_this_run": time.perf_counter() - start_time, "checkpoint": str(run_dir / MODEL_FILE),
+        "hilp_checkpoint": str(cfg.hilp_checkpoint), "final": final,
+        "config": OmegaConf.to_container(cfg, resolve=True),
+    }
+    atomic_write_text(run_dir / "results.json", json.dumps(results, indent=2))
+    return results

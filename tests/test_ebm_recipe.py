@@ -1,0 +1,81 @@
+"""The EBM recipe at tiny size: end to end on a tiny HILP model, resume equivalence, evaluate policy=ebm."""
+import json
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+RECIPES = Path(__file__).resolve().parents[1] / "recipes"
+sys.path.insert(0, str(RECIPES))
+
+from ebm import load_ebm_model, train_ebm  # noqa: E402
+from evaluate import run_evaluation  # noqa: E402
+from hilp import train_hilp  # noqa: E402
+
+from torchrl_ebm import OGBenchInputError  # noqa: E402
+
+
+def _compose(name, overrides):
+    with initialize_config_dir(config_dir=str(RECIPES / "config"), version_base="1.3"):
+        return compose(name, overrides=overrides)
+
+
+@pytest.fixture(scope="module")
+def hilp_checkpoint(small_navigate, data_dir, tmp_path_factory):
+    run = tmp_path_factory.mktemp("hilp")
+    cfg = _compose("train_hilp", [f"data.data_dir={data_dir}", f"data.cache_dir={run / 'cache'}", "size=tiny",
+                                  "train.val_interval=0", "eval.episodes_per_task=1", "eval.max_episode_steps=5",
+                                  "eval.correlation_states=100", "logger.backend="])
+    train_hilp(cfg, run, progress=False)
+    return run / "hilp_model.pt"
+
+
+def _ebm_cfg(hilp_checkpoint, data_dir, tmp_path, *extra):
+    return _compose("train_ebm", [
+        f"hilp_checkpoint={hilp_checkpoint}", f"data.data_dir={data_dir}", f"data.cache_dir={tmp_path / 'cache'}",
+        "size=tiny", "train.log_interval=5", "train.val_interval=10", "train.val_batches=1",
+        "train.checkpoint_interval=10", "eval.episodes_per_task=1", "eval.max_episode_steps=10", *extra])
+
+
+def test_tiny_end_to_end(hilp_checkpoint, data_dir, tmp_path):
+    results = train_ebm(_ebm_cfg(hilp_checkpoint, data_dir, tmp_path, "data.target_offset=5"), tmp_path / "run",
+                        progress=False)
+    saved = json.loads((tmp_path / "run" / "results.json").read_text())
+    assert saved["steps"] == 20 and saved["target_offset"] == 5
+    assert set(saved["final"]) == {"ebm", "hilp", "planner"}
+    assert set(saved["final"]["ebm"]["per_task"]) == {f"task{k}" for k in range(1, 6)}
+    model = load_ebm_model(tmp_path / "run" / "ebm_model.pt")
+    assert model["alpha"] == pytest.approx(results["alpha"]) and model["target_offset"] == 5
+    assert (tmp_path / "run" / "logs" / "scalars" / "loss_refine.csv").exists()
+
+
+def test_resume_gives_the_same_numbers(hilp_checkpoint, data_dir, tmp_path):
+    straight, resumed = tmp_path / "a", tmp_path / "b"
+    train_ebm(_ebm_cfg(hilp_checkpoint, data_dir, tmp_path, "train.val_interval=0"), straight, progress=False)
+    out = train_ebm(_ebm_cfg(hilp_checkpoint, data_dir, tmp_path, "train.val_interval=0", "train.stop_after=10"),
+                    resumed, progress=False)
+    assert out == {"stopped_at": 10}
+    train_ebm(_ebm_cfg(hilp_checkpoint, data_dir, tmp_path, "train.val_interval=0"), resumed, progress=False)
+    a = torch.load(straight / "checkpoints" / "last.pt", weights_only=False)["loss"]
+    b = torch.load(resumed / "checkpoints" / "last.pt", weights_only=False)["loss"]
+    for name, tensor in a.items():
+        torch.testing.assert_close(tensor, b[name], rtol=0, atol=0, msg=name)
+
+
+def test_evaluate_policy_ebm(hilp_checkpoint, data_dir, tmp_path):
+    train_ebm(_ebm_cfg(hilp_checkpoint, data_dir, tmp_path, "eval.compare_hilp=false"), tmp_path / "run",
+              progress=False)
+    cfg = _compose("evaluate", [f"checkpoint={hilp_checkpoint}", "policy=ebm",
+                                f"ebm_checkpoint={tmp_path / 'run' / 'ebm_model.pt'}", "episodes_per_task=1",
+                                "max_episode_steps=5", f"output={tmp_path / 'eval.json'}"])
+    out = run_evaluation(cfg)
+    assert json.loads((tmp_path / "eval.json").read_text())["policy"] == "ebm" and 0 <= out["overall"] <= 1
+    with pytest.raises(OGBenchInputError, match="ebm_checkpoint"):
+        run_evaluation(_compose("evaluate", [f"checkpoint={hilp_checkpoint}", "policy=ebm"]))
+
+
+def test_missing_hilp_checkpoint(tmp_path, data_dir):
+    with pytest.raises(OGBenchInputError, match="HILP checkpoint not found"):
+        train_ebm(_ebm_cfg(tmp_path / "nope.pt", data_dir, tmp_path), tmp_path / "run", progress=False)
