@@ -67,8 +67,8 @@ class EnergyPlanner(TensorDictModule):
         >>> from torchrl_ebm.modules import HilbertEncoder, TransitionEnergy
         >>> planner = EnergyPlanner(HilbertEncoder(2, latent_dim=4, num_cells=(8,)), TransitionEnergy(4, num_cells=(8,)))
         >>> td = planner(TensorDict(observation=torch.zeros(3, 2), goal=torch.ones(3, 2), batch_size=[3]))
-        >>> td["skill"].norm(dim=-1)
-        tensor([1.0000, 1.0000, 1.0000])
+        >>> torch.allclose(td["skill"].norm(dim=-1), torch.ones(3))
+        True
     """
 
     def __init__(
