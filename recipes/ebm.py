@@ -15,7 +15,7 @@ from hilp import load_hilp_model
 from torchrl_ebm.checkpoint import atomic_write_text, load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from torchrl_ebm.data import GoalConditionedReplayBuffer, GoalSampling, OGBenchExperienceReplay
 from torchrl_ebm.errors import OGBenchInputError
-from torchrl_ebm.evaluation import evaluate_goal_policy
+from torchrl_ebm.evaluation import basin_statistics, evaluate_goal_policy
 from torchrl_ebm.modules import TransitionEnergy
 from torchrl_ebm.objectives import EnergyShapingLoss
 from torchrl_ebm.planning import EnergyPlanner, make_hilp_policy, RefinementActor
@@ -84,6 +84,16 @@ def evaluate_ebm(hilp: dict, energy, alpha: float, cfg: DictConfig, task: str, *
         if cfg.eval.compare_hilp:
             out["hilp"] = evaluate_goal_policy(make_hilp_policy(hilp["encoder"], hilp["actor"]), task, **kw)
     return out
+
+
+def basin_report(energy, encode, val_rb, alpha: float, cfg: DictConfig) -> list[dict]:
+    """Basin statistics on validation states, for each of ``eval.basin_steps`` refinement steps."""
+    with torch.random.fork_rng():
+        torch.manual_seed(cfg.seed)
+        with torch.no_grad():
+            batch = encode(val_rb.sample(int(cfg.eval.basin_states)))
+        return [basin_statistics(energy, batch["latent"], batch["goal_latent"], init_noise=cfg.eval.basin_init_noise,
+                                 steps=int(s), step_size=alpha) for s in cfg.eval.basin_steps]
 
 
 def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) -> dict:
@@ -180,6 +190,7 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
 
     save_ebm_model(run_dir / MODEL_FILE, energy, loss, cfg, task, step)
     final = evaluate_ebm(hilp, energy, float(loss.alpha.detach()), cfg, task, progress=progress)
+    final["basin"] = basin_report(energy, encode, val_rb, float(loss.alpha.detach()), cfg)
     for method in ("ebm", "hilp"):
         if method in final:
             log_metrics(logger, {f"eval/{method}/overall_success": final[method]["overall"]}, step)

@@ -44,7 +44,8 @@ def test_tiny_end_to_end(hilp_checkpoint, data_dir, tmp_path):
                         progress=False)
     saved = json.loads((tmp_path / "run" / "results.json").read_text())
     assert saved["steps"] == 20 and saved["target_offset"] == 5
-    assert set(saved["final"]) == {"ebm", "hilp", "planner"}
+    assert set(saved["final"]) == {"ebm", "hilp", "planner", "basin"}
+    assert [b["steps"] for b in saved["final"]["basin"]] == [3, 20]
     assert set(saved["final"]["ebm"]["per_task"]) == {f"task{k}" for k in range(1, 6)}
     model = load_ebm_model(tmp_path / "run" / "ebm_model.pt")
     assert model["alpha"] == pytest.approx(results["alpha"]) and model["target_offset"] == 5

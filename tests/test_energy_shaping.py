@@ -159,3 +159,19 @@ def test_transition_energy_is_lipschitz():
     (g,) = torch.autograd.grad(energy(z, x).sum(), x)
     # input map x -> [z, x, x - z] has norm sqrt(2); spectrally normalised layers; SiLU slope <= 1.1
     assert g.norm(dim=-1).max() <= math.sqrt(2) * 1.1**2 + 1e-4
+
+
+def test_basin_statistics_on_a_convex_energy():
+    from torchrl_ebm.evaluation import basin_statistics
+
+    torch.manual_seed(6)
+    z_t, z_g = torch.randn(10, 3), torch.randn(10, 3) + 5
+    # the composed quadratic has one minimiser (the midpoint): all candidates meet there
+    stats = basin_statistics(QuadraticEnergy(), z_t, z_g, num_candidates=16, init_noise=0.5, steps=60, step_size=0.2)
+    assert stats["converged_fraction"] == 1.0 and stats["mean_spread"] < 1e-4
+    torch.testing.assert_close(torch.tensor(stats["mean_step"]), ((z_g - z_t) / 2).norm(dim=-1).mean(), rtol=1e-3,
+                               atol=1e-3)
+    # a flat energy moves nothing: the spread stays the initial one
+    flat = basin_statistics(lambda a, b: 0.0 * (a * b).sum(-1), z_t, z_g, steps=5, step_size=0.2)
+    assert flat["converged_fraction"] < 0.5
+    assert abs(flat["mean_spread"] - flat["mean_initial_spread"]) < 1e-6

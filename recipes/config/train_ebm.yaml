@@ -63,6 +63,9 @@ eval:
   episodes_per_task: 20
   max_episode_steps: null
   compare_hilp: true        # also evaluate the HILP policy with the same seeds
+  basin_states: 1024        # validation states for the basin statistics (16 starts each)
+  basin_init_noise: 1.0     # std of the starts around z_t (one env step is about 1 latent unit)
+  basin_steps: [3, 20]
 
 logger:
   backend: csv

@@ -1,5 +1,6 @@
 """Evaluation: OGBench rollouts with success rates, representation quality, result files."""
+from torchrl_ebm.evaluation.basin import basin_statistics
 from torchrl_ebm.evaluation.representation import latent_maze_distance_correlation, task_start_xys
 from torchrl_ebm.evaluation.rollout import evaluate_goal_policy
 
-__all__ = ["evaluate_goal_policy", "latent_maze_distance_correlation", "task_start_xys"]
+__all__ = ["basin_statistics", "evaluate_goal_policy", "latent_maze_distance_correlation", "task_start_xys"]
