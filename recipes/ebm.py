@@ -90,8 +90,10 @@ def basin_report(energy, encode, val_rb, alpha: float, cfg: DictConfig) -> list[
     """Basin statistics on validation states, for each of ``eval.basin_steps`` refinement steps."""
     with torch.random.fork_rng():
         torch.manual_seed(cfg.seed)
+        n = int(cfg.eval.basin_states)
         with torch.no_grad():
-            batch = encode(val_rb.sample(int(cfg.eval.basin_states)))
+            parts = [encode(val_rb.sample()) for _ in range(-(-n // cfg.train.batch_size))]
+        batch = torch.cat(parts)[:n]
         return [basin_statistics(energy, batch["latent"], batch["goal_latent"], init_noise=cfg.eval.basin_init_noise,
                                  steps=int(s), step_size=alpha) for s in cfg.eval.basin_steps]
 
