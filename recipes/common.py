@@ -79,3 +79,60 @@ def check_resume(saved_signature: str, cfg: DictConfig, checkpoint: Path) -> Non
             f"(task/seed/data/model/loss/optim/batch size); resume with the original config, pass "
             f"train.resume=false to start over, or choose another hydra.run.dir"
         )
+
+
+def training_loop(
+    *,
+    step: int,
+    total_steps: int,
+    sample,
+    update,
+    checkpoint,
+    train_cfg: DictConfig,
+    logger=None,
+    validate=None,
+    periodic=(),
+    postfix=None,
+    desc: str = "train",
+    progress: bool = True,
+) -> tuple[int, bool]:
+    """The offline loop shared by the recipes; returns ``(step, stopped_early)``.
+
+    Each step: ``update(sample())`` (detached metrics, averaged without host syncs until logged).
+    Every ``log_interval``: log means (+ steps/s). Every ``val_interval``: log ``validate()`` under
+    ``val/``. ``periodic``: ``(interval, fn(step))`` hooks (e.g. evaluation) before the final step.
+    Every ``checkpoint_interval`` and at the end: ``checkpoint(step)``. With ``stop_after`` the
+    loop checkpoints and stops once this invocation has run that many steps.
+    """
+    import time
+
+    from tqdm.auto import tqdm
+
+    means, start_step, start_time = MetricMeans(), step, time.perf_counter()
+    bar = tqdm(total=total_steps, initial=step, desc=desc, disable=not progress)
+    try:
+        while step < total_steps:
+            means.add(update(sample()))
+            step += 1
+            bar.update(1)
+            if step % train_cfg.log_interval == 0 or step == total_steps:
+                metrics = means.pop()
+                metrics["time/steps_per_second"] = (step - start_step) / (time.perf_counter() - start_time)
+                log_metrics(logger, metrics, step)
+                if postfix is not None:
+                    bar.set_postfix(postfix(metrics))
+            if validate is not None and train_cfg.val_interval and (
+                step % train_cfg.val_interval == 0 or step == total_steps
+            ):
+                log_metrics(logger, {f"val/{k}": v for k, v in validate().items()}, step)
+            for interval, hook in periodic:
+                if interval and step % interval == 0 and step < total_steps:
+                    hook(step)
+            if step % train_cfg.checkpoint_interval == 0 or step == total_steps:
+                checkpoint(step)
+            if train_cfg.stop_after and step - start_step >= train_cfg.stop_after and step < total_steps:
+                checkpoint(step)
+                return step, True
+    finally:
+        bar.close()
+    return step, False

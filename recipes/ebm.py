@@ -8,9 +8,9 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictSequential
-from tqdm.auto import tqdm
 
-from common import check_resume, log_metrics, make_logger, MetricMeans, resume_signature, seed_everything
+from common import check_resume, log_metrics, make_logger, MetricMeans, resume_signature, seed_everything, \
+    training_loop
 from hilp import load_hilp_model
 from torchrl_ebm.checkpoint import atomic_write_text, load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from torchrl_ebm.data import GoalConditionedReplayBuffer, GoalSampling, OGBenchExperienceReplay
@@ -140,9 +140,9 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
         set_rng_state(ckpt["rng"])
         print(f"resumed from {ckpt_path} at step {step}")
 
-    def checkpoint():
+    def checkpoint(at_step: int):
         save_checkpoint(ckpt_path, {
-            "step": step, "signature": signature, "rng": rng_state(), "loss": loss.state_dict(),
+            "step": at_step, "signature": signature, "rng": rng_state(), "loss": loss.state_dict(),
             "optimizer": optimizer.state_dict(),
             "replay": loss.replay_buffer.state_dict() if loss.replay_buffer is not None else None,
         })
@@ -157,38 +157,29 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
         optimizer.step()
         return out.detach()
 
+    def validate():
+        with torch.random.fork_rng():
+            val = MetricMeans()
+            replay, loss.replay_buffer = loss.replay_buffer, None  # validation neither reads nor feeds it
+            try:
+                for _ in range(cfg.train.val_batches):
+                    with torch.no_grad():
+                        batch = encode(val_rb.sample())
+                    val.add(loss(batch))
+            finally:
+                loss.replay_buffer = replay
+        return val.pop()
+
     logger = make_logger(cfg, run_dir)
-    means = MetricMeans()
-    total_steps, start_step, start_time = int(cfg.train.steps), step, time.perf_counter()
-    bar = tqdm(total=total_steps, initial=step, desc=f"ebm {task}", disable=not progress)
-    while step < total_steps:
-        means.add(update(train_rb.sample()))
-        step += 1
-        bar.update(1)
-        if step % cfg.train.log_interval == 0 or step == total_steps:
-            metrics = means.pop()
-            metrics["time/steps_per_second"] = (step - start_step) / (time.perf_counter() - start_time)
-            log_metrics(logger, metrics, step)
-            bar.set_postfix(dist=f"{metrics['ebm/final_distance_fresh']:.3f}", cos=f"{metrics['ebm/direction_cosine']:.2f}")
-        if cfg.train.val_interval and (step % cfg.train.val_interval == 0 or step == total_steps):
-            with torch.random.fork_rng():
-                val = MetricMeans()
-                replay, loss.replay_buffer = loss.replay_buffer, None  # validation neither reads nor feeds it
-                try:
-                    for _ in range(cfg.train.val_batches):
-                        with torch.no_grad():
-                            vb = encode(val_rb.sample())
-                        val.add(loss(vb))
-                finally:
-                    loss.replay_buffer = replay
-            log_metrics(logger, {f"val/{k}": v for k, v in val.pop().items()}, step)
-        if step % cfg.train.checkpoint_interval == 0 or step == total_steps:
-            checkpoint()
-        if cfg.train.stop_after and step - start_step >= cfg.train.stop_after and step < total_steps:
-            checkpoint()
-            bar.close()
-            return {"stopped_at": step}
-    bar.close()
+    start_time = time.perf_counter()
+    step, stopped = training_loop(
+        step=step, total_steps=int(cfg.train.steps), sample=train_rb.sample, update=update, checkpoint=checkpoint,
+        train_cfg=cfg.train, logger=logger, validate=validate,
+        postfix=lambda m: {"dist": f"{m['ebm/final_distance_fresh']:.3f}", "cos": f"{m['ebm/direction_cosine']:.2f}"},
+        desc=f"ebm {task}", progress=progress,
+    )
+    if stopped:
+        return {"stopped_at": step}
 
     save_ebm_model(run_dir / MODEL_FILE, energy, loss, cfg, task, step)
     final = evaluate_ebm(hilp, energy, float(loss.alpha.detach()), cfg, task, progress=progress)

@@ -8,10 +8,9 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf
 from torchrl.objectives import SoftUpdate
-from tqdm.auto import tqdm
 
 from common import check_resume, log_metrics, make_goal_buffers, make_logger, MetricMeans, resume_signature, \
-    seed_everything
+    seed_everything, training_loop
 from torchrl_ebm.checkpoint import atomic_write_text, load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from torchrl_ebm.evaluation import evaluate_goal_policy, latent_maze_distance_correlation
 from torchrl_ebm.modules import HilbertEncoder, make_skill_actor, make_skill_critic, make_skill_value
@@ -115,9 +114,9 @@ def train_hilp(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) -
         set_rng_state(ckpt["rng"])
         print(f"resumed from {ckpt_path} at step {step}")
 
-    def checkpoint():
+    def checkpoint(at_step: int):
         save_checkpoint(ckpt_path, {
-            "step": step, "signature": resume_signature(cfg), "rng": rng_state(),
+            "step": at_step, "signature": resume_signature(cfg), "rng": rng_state(),
             "hilbert_loss": hilbert_loss.state_dict(), "skill_loss": skill_loss.state_dict(),
             "optimizer": optimizer.state_dict(),
         })
@@ -137,38 +136,30 @@ def train_hilp(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) -
         optimizer.step()
         return out.detach()
 
-    logger = make_logger(cfg, run_dir)
-    means = MetricMeans()
-    total_steps, start_step = int(cfg.train.steps), step
+    def validate():
+        with torch.no_grad(), torch.random.fork_rng():
+            val = MetricMeans()
+            for _ in range(cfg.train.val_batches):
+                val.add(losses(val_rb.sample())[1])
+        return val.pop()
+
     history = []
+
+    def periodic_eval(at_step: int):
+        result = evaluate_hilp(modules["encoder"], modules["actor"], cfg, dataset, seed=cfg.seed, progress=False)
+        history.append({"step": at_step, **result})
+        log_metrics(logger, _flat_eval(result), at_step)
+
+    logger = make_logger(cfg, run_dir)
     start_time = time.perf_counter()
-    bar = tqdm(total=total_steps, initial=step, desc=f"hilp {task.name}", disable=not progress)
-    while step < total_steps:
-        means.add(update(train_rb.sample()))
-        step += 1
-        bar.update(1)
-        if step % cfg.train.log_interval == 0 or step == total_steps:
-            metrics = means.pop()
-            metrics["time/steps_per_second"] = (step - start_step) / (time.perf_counter() - start_time)
-            log_metrics(logger, metrics, step)
-            bar.set_postfix(hilbert=f"{metrics['loss_hilbert']:.3f}", actor=f"{metrics['loss_actor']:.3f}")
-        if cfg.train.val_interval and (step % cfg.train.val_interval == 0 or step == total_steps):
-            with torch.no_grad(), torch.random.fork_rng():
-                val = MetricMeans()
-                for _ in range(cfg.train.val_batches):
-                    val.add(losses(val_rb.sample())[1])
-            log_metrics(logger, {f"val/{k}": v for k, v in val.pop().items()}, step)
-        if cfg.eval.interval and step % cfg.eval.interval == 0 and step < total_steps:
-            result = evaluate_hilp(modules["encoder"], modules["actor"], cfg, dataset, seed=cfg.seed, progress=False)
-            history.append({"step": step, **result})
-            log_metrics(logger, _flat_eval(result), step)
-        if step % cfg.train.checkpoint_interval == 0 or step == total_steps:
-            checkpoint()
-        if cfg.train.stop_after and step - start_step >= cfg.train.stop_after and step < total_steps:
-            checkpoint()
-            bar.close()
-            return {"stopped_at": step}
-    bar.close()
+    step, stopped = training_loop(
+        step=step, total_steps=int(cfg.train.steps), sample=train_rb.sample, update=update, checkpoint=checkpoint,
+        train_cfg=cfg.train, logger=logger, validate=validate, periodic=[(cfg.eval.interval, periodic_eval)],
+        postfix=lambda m: {"hilbert": f"{m['loss_hilbert']:.3f}", "actor": f"{m['loss_actor']:.3f}"},
+        desc=f"hilp {task.name}", progress=progress,
+    )
+    if stopped:
+        return {"stopped_at": step}
 
     save_hilp_model(run_dir / MODEL_FILE, modules, cfg, step)
     final = evaluate_hilp(modules["encoder"], modules["actor"], cfg, dataset, seed=cfg.seed, progress=progress)
