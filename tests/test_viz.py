@@ -1,0 +1,33 @@
+import torch
+
+from torchrl_ebm.maze import maze_layout
+from torchrl_ebm.modules import HilbertEncoder, TransitionEnergy
+from torchrl_ebm.planning import EnergyPlanner
+from torchrl_ebm.viz import plot_energy_landscape, plot_latent_distance_map, plot_latent_plan, plot_learning_curves, \
+    save_figure
+
+
+def test_figures_are_written(tmp_path):
+    torch.manual_seed(0)
+    layout = maze_layout("medium")
+    cells = torch.tensor([layout.ij_to_xy(c) for c in layout.free_cells], dtype=torch.float32)
+    obs = cells.repeat(10, 1) + torch.rand(10 * len(cells), 2) * 2 - 1
+    enc, energy = HilbertEncoder(2, latent_dim=4, num_cells=(8,)), TransitionEnergy(4, num_cells=(8,))
+    start, goal = torch.tensor([0.0, 0.0]), torch.tensor([20.0, 20.0])
+    figs = {
+        "landscape": plot_energy_landscape(energy, enc, obs, start, goal, layout),
+        "plan": plot_latent_plan(EnergyPlanner(enc, energy, steps=2), obs, start, goal, layout, n=5),
+        "distance": plot_latent_distance_map(enc, obs, start, layout),
+    }
+    assert [a.get_title() for a in figs["landscape"].axes[::2]][:2] == ["composed  E(z_t, z) + E(z, z_goal)",
+                                                                         "one-step  E(z_t, z)"]
+    assert "Spearman" in figs["distance"]._suptitle.get_text()
+    scalars = tmp_path / "scalars"
+    (scalars / "val").mkdir(parents=True)
+    (scalars / "loss.csv").write_text("1,3.0\n2,2.0\n2,1.5\n")  # a resumed run repeats step 2: last wins
+    (scalars / "val" / "loss.csv").write_text("2,2.5\n")
+    figs["curves"] = plot_learning_curves(scalars, ["loss", "missing"])
+    assert figs["curves"].axes[0].lines[0].get_ydata().tolist() == [3.0, 1.5]
+    for name, fig in figs.items():
+        path = save_figure(fig, tmp_path / f"{name}.png")
+        assert path.stat().st_size > 5000 and path.read_bytes()[:4] == b"\x89PNG"

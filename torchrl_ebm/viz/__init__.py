@@ -1,0 +1,12 @@
+"""Figures: energy landscape, latent plan, latent-distance map, learning curves (matplotlib, Agg)."""
+from torchrl_ebm.viz.figures import (
+    plot_energy_landscape,
+    plot_latent_distance_map,
+    plot_latent_plan,
+    plot_learning_curves,
+    save_figure,
+)
+from torchrl_ebm.viz.maze_plot import draw_maze
+
+__all__ = ["draw_maze", "plot_energy_landscape", "plot_latent_plan", "plot_latent_distance_map",
+           "plot_learning_curves", "save_figure"]

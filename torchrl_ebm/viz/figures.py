@@ -1,0 +1,149 @@
+"""The run figures: energy landscape, latent plan, latent-distance map, learning curves."""
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from scipy.stats import spearmanr  # noqa: E402
+from torch.nn.utils import parametrize  # noqa: E402
+
+from torchrl_ebm.maze import MazeLayout  # noqa: E402
+from torchrl_ebm.viz.maze_plot import draw_maze  # noqa: E402
+
+__all__ = ["plot_energy_landscape", "plot_latent_plan", "plot_latent_distance_map", "plot_learning_curves",
+           "save_figure"]
+
+
+def save_figure(fig, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+@torch.no_grad()
+def plot_energy_landscape(energy, encoder, observations: torch.Tensor, current: torch.Tensor, goal: torch.Tensor,
+                          layout: MazeLayout, *, title: str = ""):
+    """Dataset states at their xy, coloured by energy relative to the current latent z_t (paper Fig. 2).
+
+    Left: the composed energy ``E(z_t, phi(s)) + E(phi(s), z_goal)``; right: the one-step
+    ``E(z_t, phi(s))``. The 5 lowest states are circled; the current state (star) and the goal
+    (cross) are marked.
+
+    Args:
+        observations: ``[N, ob]`` dataset observations (xy first).
+        current, goal: ``[ob]`` observations.
+    """
+    z = encoder.encode(observations)
+    z_t = encoder.encode(current[None]).expand_as(z)
+    z_g = encoder.encode(goal[None]).expand_as(z)
+    with parametrize.cached():
+        composed = (energy(z_t, z) + energy(z, z_g)).cpu().numpy()
+        one_step = energy(z_t, z).cpu().numpy()
+    xy = observations[:, :2].cpu().numpy()
+    fig, axes = plt.subplots(1, 2, figsize=(12.5, 5.2), layout="constrained")
+    for ax, values, name in ((axes[0], composed, "composed  E(z_t, z) + E(z, z_goal)"),
+                             (axes[1], one_step, "one-step  E(z_t, z)")):
+        draw_maze(ax, layout)
+        sc = ax.scatter(xy[:, 0], xy[:, 1], c=values, s=4, cmap="viridis", zorder=1)
+        low = np.argsort(values)[:5]
+        ax.scatter(xy[low, 0], xy[low, 1], s=90, facecolors="none", edgecolors="red", linewidths=1.8, zorder=3,
+                   label="5 lowest")
+        ax.scatter(*current[:2].cpu().numpy(), marker="*", s=260, c="white", edgecolors="black", zorder=4,
+                   label="current state")
+        ax.scatter(*goal[:2].cpu().numpy(), marker="X", s=180, c="orange", edgecolors="black", zorder=4,
+                   label="goal")
+        fig.colorbar(sc, ax=ax, fraction=0.046, pad=0.04, label="energy")
+        ax.set_title(name)
+        ax.legend(loc="lower right", fontsize=7)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+@torch.no_grad()
+def plot_latent_plan(planner, observations: torch.Tensor, start: torch.Tensor, goal: torch.Tensor,
+                     layout: MazeLayout, *, n: int = 60, beta: float = 1.0, title: str = ""):
+    """Nearest dataset state of every beta-step latent waypoint from start to goal, over the maze."""
+    encoder = planner.planner.encoder
+    z = encoder.encode(observations)
+    plan = planner.plan(encoder.encode(start[None]), encoder.encode(goal[None]), n, beta)[:, 0]  # [n+1, d]
+    nearest = torch.cdist(plan, z).argmin(-1)
+    xy = observations[nearest, :2].cpu().numpy()
+    fig, ax = plt.subplots(figsize=(6.2, 5.2))
+    draw_maze(ax, layout)
+    ax.scatter(observations[:, 0].cpu(), observations[:, 1].cpu(), s=1, c="0.85", zorder=1)
+    sc = ax.scatter(xy[:, 0], xy[:, 1], c=np.arange(len(xy)), cmap="plasma", s=22, zorder=3)
+    ax.plot(xy[:, 0], xy[:, 1], c="0.3", lw=0.8, zorder=2)
+    ax.scatter(*start[:2].cpu().numpy(), marker="*", s=260, c="white", edgecolors="black", zorder=4, label="start")
+    ax.scatter(*goal[:2].cpu().numpy(), marker="X", s=180, c="orange", edgecolors="black", zorder=4, label="goal")
+    fig.colorbar(sc, ax=ax, fraction=0.046, pad=0.04, label="waypoint index")
+    ax.legend(loc="lower right", fontsize=7)
+    ax.set_title(title or f"latent plan: {n} waypoints, beta = {beta:.2f}")
+    return fig
+
+
+@torch.no_grad()
+def plot_latent_distance_map(encoder, observations: torch.Tensor, reference: torch.Tensor, layout: MazeLayout,
+                             *, title: str = ""):
+    """Latent distance ``||phi(s) - phi(s0)||`` next to the BFS maze distance from s0 (paper Fig. 5)."""
+    z = encoder.encode(observations)
+    z0 = encoder.encode(reference[None])
+    latent = (z - z0).norm(dim=-1).cpu().numpy()
+    xy = observations[:, :2].cpu().numpy()
+    maze = layout.maze_distance_xy(xy, reference[:2].cpu().numpy()).astype(float)
+    rho = spearmanr(latent, maze).statistic
+    fig, axes = plt.subplots(1, 2, figsize=(12.5, 5.2), layout="constrained")
+    for ax, values, name, label in ((axes[0], latent, "latent distance ||phi(s) - phi(s0)||", "latent distance"),
+                                    (axes[1], maze, "BFS maze distance (cells)", "cells")):
+        draw_maze(ax, layout)
+        sc = ax.scatter(xy[:, 0], xy[:, 1], c=values, s=4, cmap="magma", zorder=1)
+        ax.scatter(*reference[:2].cpu().numpy(), marker="*", s=260, c="cyan", edgecolors="black", zorder=3,
+                   label="s0")
+        fig.colorbar(sc, ax=ax, fraction=0.046, pad=0.04, label=label)
+        ax.set_title(name)
+        ax.legend(loc="lower right", fontsize=7)
+    fig.suptitle(title or f"Spearman correlation {rho:.3f}")
+    return fig
+
+
+def _read_scalar(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    steps, values = {}, {}
+    with open(path) as f:
+        for row in csv.reader(f):
+            if len(row) >= 2:
+                steps[int(float(row[0]))] = float(row[1])  # a resumed run may repeat steps: keep the last
+    keys = sorted(steps)
+    return np.array(keys), np.array([steps[k] for k in keys])
+
+
+def plot_learning_curves(scalars_dir: str | Path, names: list[str], *, title: str = ""):
+    """Curves of torchrl CSV-logger scalars (``<run>/logs/scalars``); ``val/<name>`` overlaid when present."""
+    scalars_dir = Path(scalars_dir)
+    names = [n for n in names if (scalars_dir / f"{n}.csv").exists()]
+    cols = min(3, max(1, len(names)))
+    rows = max(1, -(-len(names) // cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4.4 * cols, 3.2 * rows), squeeze=False)
+    for ax, name in zip(axes.flat, names):
+        x, y = _read_scalar(scalars_dir / f"{name}.csv")
+        ax.plot(x, y, label="train")
+        val = scalars_dir / "val" / f"{name}.csv"
+        if val.exists():
+            vx, vy = _read_scalar(val)
+            ax.plot(vx, vy, "o-", ms=3, label="validation")
+            ax.legend(fontsize=7)
+        ax.set_title(name)
+        ax.set_xlabel("gradient step")
+    for ax in list(axes.flat)[len(names):]:
+        ax.axis("off")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
