@@ -19,8 +19,8 @@ def test_figures_are_written(tmp_path):
         "plan": plot_latent_plan(EnergyPlanner(enc, energy, steps=2), obs, start, goal, layout, n=5),
         "distance": plot_latent_distance_map(enc, obs, start, layout),
     }
-    assert [a.get_title() for a in figs["landscape"].axes[::2]][:2] == ["composed  E(z_t, z) + E(z, z_goal)",
-                                                                         "one-step  E(z_t, z)"]
+    titles = [a.get_title() for a in figs["landscape"].axes if a.get_title()]
+    assert titles == ["composed  E(z_t, z) + E(z, z_goal)", "one-step  E(z_t, z)"]
     assert "Spearman" in figs["distance"]._suptitle.get_text()
     scalars = tmp_path / "scalars"
     (scalars / "val").mkdir(parents=True)
