@@ -139,7 +139,7 @@ def generate_dataset(
     Keyword Args:
         seed: base seed; episode ``i`` uses ``SeedSequence([seed, i])``.
         num_episodes, episode_length, noise: override the task's OGBench values.
-        workers: collection processes (default: all CPU cores, at most 8).
+        workers: collection processes (default: all CPU cores, at most 8; one for small datasets).
         expert: the direction-following policy (required for antmaze).
         overwrite: regenerate even if both files exist.
         progress: show a tqdm bar.
@@ -157,7 +157,9 @@ def generate_dataset(
 
     n_train, n_val = cfg.num_episodes, cfg.num_episodes // 10
     n_total, rows = n_train + n_val, cfg.episode_length + 1
-    workers = max(1, min(workers or os.cpu_count() or 1, 8, n_total))
+    if workers is None:  # worker start-up (~seconds) only pays off for real datasets
+        workers = 1 if n_total * rows < 200_000 else min(os.cpu_count() or 1, 8)
+    workers = max(1, min(int(workers), n_total))
     chunk = max(1, min(16, n_total // (4 * workers) or 1))
     chunks = [list(range(s, min(s + chunk, n_total))) for s in range(0, n_total, chunk)]
 

@@ -1,0 +1,31 @@
+# The whole chain in about a minute (used by the tests): tiny networks, few steps, short episodes.
+defaults:
+  - pipeline
+  - _self_
+
+size: tiny
+# a tiny dataset must never land where the full one is expected
+data_dir: outputs/pipeline_smoke/data
+cache_dir: outputs/pipeline_smoke/cache
+hilp_overrides:
+  - train.steps=20
+  - train.val_interval=10
+  - eval.episodes_per_task=1
+  - eval.max_episode_steps=30
+  - eval.correlation_states=500
+ebm_overrides:
+  - train.steps=20
+  - train.val_interval=10
+  - eval.episodes_per_task=1
+  - eval.max_episode_steps=30
+  - eval.basin_states=64
+generate:
+  num_episodes: 10
+  episode_length: 100
+figures:
+  states: 500
+  plan_waypoints: 10
+
+hydra:
+  run:
+    dir: outputs/pipeline_smoke/${task}/seed${seed}
