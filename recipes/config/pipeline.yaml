@@ -11,8 +11,7 @@ cache_dir: null
 hilp_overrides:           # any train_hilp.yaml override, e.g. train.steps=50000
   - train.steps=30000
   - eval.interval=0
-ebm_overrides:            # any train_ebm.yaml override, e.g. data.target_offset=5
-  - train.steps=10000
+ebm_overrides: []        # any train_ebm.yaml override, e.g. data.target_offset=5
 figures:
   states: 8000            # dataset states drawn in the landscape / distance maps
   plan_waypoints: 80

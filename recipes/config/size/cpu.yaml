@@ -5,4 +5,4 @@ batch_size: 256
 steps: 50000
 eval_interval: 25000
 energy_hidden: [256, 256]
-ebm_steps: 20000
+ebm_steps: 10000
