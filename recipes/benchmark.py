@@ -1,0 +1,190 @@
+"""Speed benchmark of every shipped loss, the planner and evaluation (see config/benchmark.yaml)."""
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+
+import hydra
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDict
+from torch.utils._python_dispatch import TorchDispatchMode
+from torch.utils.flop_counter import flop_registry
+from torchrl.objectives import SoftUpdate
+
+from hilp import make_hilp_modules
+from torchrl_ebm.checkpoint import atomic_write_text
+from torchrl_ebm.evaluation import evaluate_goal_policy
+from torchrl_ebm.modules import HilbertEncoder, make_skill_actor, TransitionEnergy
+from torchrl_ebm.objectives import EnergyShapingLoss, HilbertRepresentationLoss, SkillPolicyLoss
+from torchrl_ebm.planning import EnergyPlanner, RefinementActor
+
+CONFIG_DIR = Path(__file__).resolve().parent / "config"
+
+
+class FlopCounter(TorchDispatchMode):
+    """Counts matmul/conv FLOPs with torch's own formulas (``torch.utils.flop_counter``), without the
+    module tracker of ``FlopCounterMode`` (which cannot walk TensorDict parameter containers)."""
+
+    def __init__(self):
+        super().__init__()
+        self.total = 0
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        kwargs = kwargs or {}
+        out = func(*args, **kwargs)
+        formula = flop_registry.get(func._overloadpacket)
+        if formula is not None:
+            self.total += formula(*args, **kwargs, out_val=out)
+        return out
+
+
+def matmul_peak_gflops(n: int = 512, repeats: int = 200) -> float:
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    for _ in range(10):
+        a @ b
+    start = time.perf_counter()
+    for _ in range(repeats):
+        a @ b
+    return 2 * n**3 * repeats / (time.perf_counter() - start) / 1e9
+
+
+def _hilp_batch(b: int, ob: int = 2, act: int = 2) -> TensorDict:
+    return TensorDict({"observation": torch.randn(b, ob), "goal": torch.randn(b, ob), "action": torch.rand(b, act) * 2 - 1,
+                       "next": {"observation": torch.randn(b, ob), "reward": -torch.ones(b, 1),
+                                "terminated": torch.zeros(b, 1, dtype=torch.bool)}}, [b])
+
+
+def _measure(step_fn, warmup: int, timed: int) -> tuple[float, float]:
+    """(steps per second, FLOPs per step)."""
+    for _ in range(warmup):
+        step_fn()
+    with FlopCounter() as counter:
+        step_fn()
+    flops = counter.total
+    start = time.perf_counter()
+    for _ in range(timed):
+        step_fn()
+    return timed / (time.perf_counter() - start), float(flops)
+
+
+def bench_hilp(size: DictConfig, cfg: DictConfig) -> dict:
+    model_cfg = OmegaConf.create({"hidden": list(size.hidden), "latent_dim": 32, "encoder_ensemble": 2,
+                                  "critic_ensemble": 2, "layer_norm": True})
+    m = make_hilp_modules(model_cfg, 2, 2)
+    hl, sl = HilbertRepresentationLoss(m["encoder"]), SkillPolicyLoss(m["actor"], m["critic"], m["value"], m["encoder"])
+    ups = [SoftUpdate(hl, tau=0.005), SoftUpdate(sl, tau=0.005)]
+    opt = torch.optim.Adam(list(hl.parameters()) + list(sl.parameters()), lr=3e-4)
+    batch = _hilp_batch(int(size.batch_size))
+
+    def step():
+        opt.zero_grad()
+        out = hl(batch).update(sl(batch))
+        sum(v for k, v in out.items() if k.startswith("loss_")).backward()
+        for u in ups:
+            u.step()
+        opt.step()
+
+    return dict(zip(("steps_per_second", "flops_per_step"), _measure(step, cfg.warmup_steps, cfg.timed_steps)))
+
+
+def bench_ebm(size: DictConfig, cfg: DictConfig) -> dict:
+    energy = TransitionEnergy(32, num_cells=tuple(size.energy_hidden))
+    loss = EnergyShapingLoss(energy, min_steps=3, max_steps=3)
+    opt = torch.optim.Adam(loss.parameters(), lr=3e-4)
+    b = int(size.batch_size)
+    batch = TensorDict(latent=torch.randn(b, 32), target_latent=torch.randn(b, 32), goal_latent=torch.randn(b, 32),
+                       batch_size=[b])
+
+    def step():
+        opt.zero_grad()
+        loss(batch)["loss_refine"].backward()
+        opt.step()
+
+    return dict(zip(("steps_per_second", "flops_per_step"), _measure(step, cfg.warmup_steps, cfg.timed_steps)))
+
+
+def bench_planner(size: DictConfig, cfg: DictConfig) -> dict:
+    enc = HilbertEncoder(2, num_cells=tuple(size.hidden))
+    planner = EnergyPlanner(enc, TransitionEnergy(32, num_cells=tuple(size.energy_hidden)), steps=cfg.planner_steps)
+    out = {}
+    with torch.no_grad():
+        for b in cfg.planner_batches:
+            td = TensorDict(observation=torch.randn(b, 2), goal=torch.randn(b, 2), batch_size=[b])
+            for _ in range(5):
+                planner(td)
+            start = time.perf_counter()
+            for _ in range(cfg.planner_repeats):
+                planner(td)
+            out[f"decision_ms_batch{b}"] = 1000 * (time.perf_counter() - start) / cfg.planner_repeats
+    return out
+
+
+def bench_eval(cfg: DictConfig) -> dict:
+    enc = HilbertEncoder(2, num_cells=(256, 256, 256))
+    policy = RefinementActor(EnergyPlanner(enc, TransitionEnergy(32)), make_skill_actor(2, 32, 2, num_cells=(256,) * 3))
+    n = int(cfg.eval_episodes_per_task)
+    batched = evaluate_goal_policy(policy, "pointmaze-medium-navigate", episodes_per_task=n,
+                                   max_episode_steps=cfg.eval_max_steps, progress=False)
+    single_seconds = 0.0
+    for k in range(n):  # the same number of env steps, one episode at a time (task 1 only, then scaled)
+        r = evaluate_goal_policy(policy, "pointmaze-medium-navigate", episodes_per_task=1, task_ids=[1 + k % 5],
+                                 max_episode_steps=cfg.eval_max_steps, seed=k, progress=False)
+        single_seconds += r["seconds"] / max(r["env_steps"], 1)
+    return {"batched_env_steps_per_second": batched["env_steps"] / batched["seconds"],
+            "single_env_steps_per_second": n / single_seconds,
+            "episodes_batched": 5 * n}
+
+
+def run_benchmark(cfg: DictConfig) -> dict:
+    if cfg.threads:
+        torch.set_num_threads(int(cfg.threads))
+    peak = matmul_peak_gflops()
+    res = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
+                       "torch_threads": torch.get_num_threads(), "torch": torch.__version__},
+           "matmul_peak_gflops": peak, "sizes": {}}
+    for name in cfg.sizes:
+        size = OmegaConf.load(CONFIG_DIR / "size" / f"{name}.yaml")
+        entry = {"hilp": bench_hilp(size, cfg), "ebm": bench_ebm(size, cfg), "planner": bench_planner(size, cfg)}
+        for loss in ("hilp", "ebm"):
+            e = entry[loss]
+            e["gflops_per_second"] = e["flops_per_step"] * e["steps_per_second"] / 1e9
+            e["fraction_of_peak"] = e["gflops_per_second"] / peak
+        res["sizes"][name] = entry
+    res["evaluation"] = bench_eval(cfg)
+    return res
+
+
+def to_markdown(res: dict) -> str:
+    lines = [f"Machine: {res['machine']['platform']}, {res['machine']['torch_threads']} torch threads, "
+             f"matmul peak {res['matmul_peak_gflops']:.0f} GFLOP/s (512x512 fp32).", "",
+             "| size | loss | steps/s | GFLOP/step | GFLOP/s | % of peak |", "|---|---|---|---|---|---|"]
+    for name, e in res["sizes"].items():
+        for loss in ("hilp", "ebm"):
+            x = e[loss]
+            lines.append(f"| {name} | {loss} | {x['steps_per_second']:.1f} | {x['flops_per_step'] / 1e9:.2f} | "
+                         f"{x['gflops_per_second']:.1f} | {100 * x['fraction_of_peak']:.0f} |")
+    lines += ["", "| size | planner decision (ms) |", "|---|---|"]
+    for name, e in res["sizes"].items():
+        lines.append(f"| {name} | " + ", ".join(f"{k.split('batch')[1]}: {v:.2f}" for k, v in e["planner"].items()) + " |")
+    ev = res["evaluation"]
+    lines += ["", f"Evaluation: batched {ev['batched_env_steps_per_second']:.0f} env steps/s "
+              f"({ev['episodes_batched']} episodes) vs one at a time {ev['single_env_steps_per_second']:.0f}."]
+    return "\n".join(lines)
+
+
+@hydra.main(config_path="config", config_name="benchmark", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    res = run_benchmark(cfg)
+    out = Path(HydraConfig.get().runtime.output_dir)
+    atomic_write_text(out / "benchmark.json", json.dumps(res, indent=2))
+    md = to_markdown(res)
+    atomic_write_text(out / "benchmark.md", md)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()

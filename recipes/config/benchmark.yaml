@@ -1,0 +1,18 @@
+# Speed benchmark: gradient steps/s, FLOPs per step and fraction of the matmul peak for each loss, at
+# each size; planner decision latency; batched vs one-at-a-time evaluation throughput.
+#   python recipes/benchmark.py                 (writes benchmark.json + benchmark.md in the run dir)
+sizes: [cpu, paper]
+warmup_steps: 5
+timed_steps: 30
+planner_batches: [1, 250]
+planner_steps: 3
+planner_repeats: 50
+eval_episodes_per_task: 10   # batched evaluation of 5 x N episodes vs N one-at-a-time episodes
+eval_max_steps: 200
+threads: null                # torch threads (null: torch's default)
+
+hydra:
+  run:
+    dir: outputs/benchmark/${now:%Y-%m-%d_%H-%M-%S}
+  job:
+    chdir: false

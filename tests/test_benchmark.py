@@ -1,0 +1,28 @@
+import sys
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+
+RECIPES = Path(__file__).resolve().parents[1] / "recipes"
+sys.path.insert(0, str(RECIPES))
+
+from benchmark import FlopCounter, run_benchmark, to_markdown  # noqa: E402
+
+
+def test_flop_counter_counts_a_matmul():
+    import torch
+
+    with FlopCounter() as c:
+        torch.randn(8, 16) @ torch.randn(16, 4)
+    assert c.total == 2 * 8 * 16 * 4
+
+
+def test_benchmark_runs_at_tiny_size():
+    with initialize_config_dir(config_dir=str(RECIPES / "config"), version_base="1.3"):
+        cfg = compose("benchmark", overrides=["sizes=[tiny]", "timed_steps=2", "warmup_steps=1", "planner_repeats=2",
+                                              "eval_episodes_per_task=1", "eval_max_steps=5"])
+    res = run_benchmark(cfg)
+    tiny = res["sizes"]["tiny"]
+    assert tiny["hilp"]["steps_per_second"] > 0 and tiny["hilp"]["flops_per_step"] > 0
+    assert set(tiny["planner"]) == {"decision_ms_batch1", "decision_ms_batch250"}
+    assert "| tiny | hilp |" in to_markdown(res)
