@@ -14,7 +14,8 @@ data:
   data_dir: null
   cache_dir: null
   generate_if_missing: true
-  target_offset: 1          # k: z_target is the latent k steps ahead ("next-step latent": 1)
+  target_offset: 25         # k: z_target is the latent k steps ahead (paper: "next-step latent", k = 1;
+                            # 25 was best in our sweep over {1, 5, 25}, see docs/results.md)
   cap_target_at_goal: true
   goals:                    # z_goal: a later state of the same trajectory (geometric, gamma 0.99)
     p_current: 0.0
