@@ -51,7 +51,7 @@ def _common(cfg: DictConfig) -> list[str]:
     return out
 
 
-def make_figures(cfg: DictConfig, run_dir: Path, hilp_path: Path, ebm_path: Path) -> dict[str, str]:
+def make_figures(cfg: DictConfig, run_dir: Path, hilp_path: Path, ebm_path: Path, planner_steps: int) -> dict[str, str]:
     task = get_task(cfg.task)
     hilp, ebm = load_hilp_model(hilp_path), load_ebm_model(ebm_path)
     layout = maze_layout(task.maze)
@@ -62,7 +62,7 @@ def make_figures(cfg: DictConfig, run_dir: Path, hilp_path: Path, ebm_path: Path
     td = env.reset()
     env.close()
     start, goal = td["observation"], td["goal"]
-    planner = EnergyPlanner(hilp["encoder"], ebm["energy"], steps=3, step_size=ebm["alpha"])
+    planner = EnergyPlanner(hilp["encoder"], ebm["energy"], steps=planner_steps, step_size=ebm["alpha"])
     fig_dir = run_dir / "figures"
     figs = {
         "energy_landscape": plot_energy_landscape(
@@ -131,7 +131,7 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True)
     walls["ebm"] = time.perf_counter() - start
 
     start = time.perf_counter()
-    figures = make_figures(cfg, run_dir, hilp_dir / HILP_FILE, ebm_dir / EBM_FILE)
+    figures = make_figures(cfg, run_dir, hilp_dir / HILP_FILE, ebm_dir / EBM_FILE, int(ebm_cfg.planner.steps))
     walls["figures"] = time.perf_counter() - start
 
     hilp_res = json.loads((hilp_dir / "results.json").read_text())

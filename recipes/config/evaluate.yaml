@@ -12,7 +12,7 @@ data:                    # dataset states for hilp_plan's candidate subgoals
   data_dir: null
   cache_dir: null
 energy_planner:          # policy=ebm
-  steps: 3
+  steps: 1
   step_size: null        # null: the learned alpha
 planning:
   states: 50000

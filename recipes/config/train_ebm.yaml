@@ -57,7 +57,7 @@ train:
   stop_after: null
 
 planner:
-  steps: 3                  # refinement steps per decision at test time
+  steps: 1                  # refinement steps per decision at test time (best of {1, 3, 10}, docs/results.md)
   step_size: null           # null: the learned alpha
 
 eval:

@@ -58,7 +58,7 @@ class EnergyPlanner(TensorDictModule):
         energy: the trained :class:`~torchrl_ebm.modules.TransitionEnergy`.
 
     Keyword Args:
-        steps: refinement steps per decision.
+        steps: refinement steps per decision (recipes default to 1, the best in our sweep).
         step_size: alpha (use the loss's learned ``alpha``).
         observation_key, goal_key, latent_key, subgoal_key, skill_key: tensordict keys.
 
