@@ -115,7 +115,7 @@ def plot_latent_distance_map(encoder, observations: torch.Tensor, reference: tor
 
 
 def _read_scalar(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    steps, values = {}, {}
+    steps = {}
     with open(path) as f:
         for row in csv.reader(f):
             if len(row) >= 2:
