@@ -13,7 +13,7 @@ from common import check_resume, log_metrics, make_logger, MetricMeans, resume_s
     training_loop
 from hilp import load_hilp_model
 from torchrl_ebm.checkpoint import atomic_write_text, load_checkpoint, rng_state, save_checkpoint, set_rng_state
-from torchrl_ebm.data import GoalConditionedReplayBuffer, GoalSampling, OGBenchExperienceReplay
+from torchrl_ebm.data import GoalConditionedReplayBuffer, GoalSampling, OGBenchExperienceReplay, ValueGuidedRelabel
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.evaluation import basin_statistics, evaluate_goal_policy
 from torchrl_ebm.modules import TransitionEnergy
@@ -49,6 +49,23 @@ def latent_encoder(encoder) -> TensorDictSequential:
         encoder.latent_module("target_observation", "target_latent"),
         encoder.latent_module("goal", "goal_latent"),
     )
+
+
+def make_relabel(cfg: DictConfig, task: str, encoder, encode, train_rb) -> ValueGuidedRelabel | None:
+    """``data.relabel``: value-guided random-goal targets (None when ``p_random`` is 0)."""
+    rc = cfg.data.relabel
+    if not rc.p_random:
+        return None
+    ds = OGBenchExperienceReplay(task, split="train", data_dir=cfg.data.data_dir, root=cfg.data.cache_dir)
+    with torch.no_grad():
+        idx = torch.randint(len(ds), (int(rc.candidates),))
+        candidates = encoder.encode(ds[idx]["observation"])
+        radius = rc.radius
+        if radius is None:  # a high quantile of the k-step pairs' latent lengths (stitch data hover half the time)
+            pairs = torch.cat([encode(train_rb.sample()) for _ in range(8)])
+            radius = float((pairs["target_latent"] - pairs["latent"]).norm(dim=-1).quantile(float(rc.radius_quantile)))
+    return ValueGuidedRelabel(candidates, p_random=float(rc.p_random), radius=float(radius), num_knns=int(rc.knns),
+                              max_recursions=int(rc.max_recursions))
 
 
 def save_ebm_model(path: Path, energy, loss: EnergyShapingLoss, cfg: DictConfig, task: str, step: int) -> None:
@@ -111,6 +128,11 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
     encoder = hilp["encoder"].requires_grad_(False)  # frozen: never trained here
     encode = latent_encoder(encoder)
     train_rb, val_rb = make_ebm_buffers(cfg, task)
+
+    relabel = make_relabel(cfg, task, encoder, encode, train_rb)
+    if relabel is not None:
+        encode = TensorDictSequential(encode, relabel)
+        print(f"value-guided relabelling: p_random={relabel.p_random}, radius={relabel.radius:.2f}")
 
     energy = TransitionEnergy(encoder.latent_dim, num_cells=tuple(cfg.model.energy_hidden))
     lc = cfg.loss
@@ -190,6 +212,7 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
     results = {
         "task": task, "method": "ebm", "seed": cfg.seed, "size": cfg.size.name, "steps": step,
         "target_offset": int(cfg.data.target_offset), "alpha": float(loss.alpha.detach()),
+        "relabel": None if relabel is None else {"p_random": relabel.p_random, "radius": relabel.radius},
         "train_seconds_this_run": time.perf_counter() - start_time, "checkpoint": str(run_dir / MODEL_FILE),
         "hilp_checkpoint": str(cfg.hilp_checkpoint), "final": final,
         "config": OmegaConf.to_container(cfg, resolve=True),

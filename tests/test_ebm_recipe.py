@@ -80,3 +80,11 @@ def test_evaluate_policy_ebm(hilp_checkpoint, data_dir, tmp_path):
 def test_missing_hilp_checkpoint(tmp_path, data_dir):
     with pytest.raises(OGBenchInputError, match="HILP checkpoint not found"):
         train_ebm(_ebm_cfg(tmp_path / "nope.pt", data_dir, tmp_path), tmp_path / "run", progress=False)
+
+
+def test_value_guided_relabelling_runs_and_is_recorded(hilp_checkpoint, data_dir, tmp_path):
+    cfg = _ebm_cfg(hilp_checkpoint, data_dir, tmp_path, "train.steps=10", "data.relabel.p_random=0.5",
+                   "data.relabel.candidates=500", "eval.compare_hilp=false", "eval.basin_steps=[3]")
+    results = train_ebm(cfg, tmp_path / "run", progress=False)
+    assert results["relabel"]["p_random"] == 0.5 and results["relabel"]["radius"] > 0
+    assert results["steps"] == 10

@@ -23,6 +23,13 @@ data:
     p_random: 0.0
     geometric: true
     discount: 0.99
+  relabel:                  # value-guided random goals (ValueGuidedRelabel; for stitch datasets, docs/ebm.md)
+    p_random: 0.0           # fraction of rows whose goal is a random dataset state, target = value-guided subgoal
+    radius: null            # latent radius of those targets; null: the radius_quantile of the k-step pairs' lengths
+    radius_quantile: 0.9
+    candidates: 10000       # dataset states searched for subgoals
+    knns: 50
+    max_recursions: 4
 
 model:
   energy_hidden: ${size.energy_hidden}

@@ -16,6 +16,7 @@ from torchrl_ebm.data.goal_sampling import (
     sample_goal_indices,
     trajectory_final_index,
 )
+from torchrl_ebm.data.latent_relabel import value_guided_subgoal, ValueGuidedRelabel
 from torchrl_ebm.data.ogbench_file import read_ogbench_file
 from torchrl_ebm.data.ted import ogbench_to_ted
 
@@ -26,6 +27,8 @@ __all__ = [
     "OGBenchExperienceReplay",
     "GoalConditionedReplayBuffer",
     "GoalSampling",
+    "ValueGuidedRelabel",
+    "value_guided_subgoal",
     "OGBENCH_VALUE_GOALS",
     "OGBENCH_ACTOR_GOALS",
     "HILP_VALUE_GOALS",
