@@ -124,19 +124,30 @@ def bench_planner(size: DictConfig, cfg: DictConfig) -> dict:
 
 
 def bench_eval(cfg: DictConfig) -> dict:
+    """Env steps/s of the OGBench protocol: 5 x N episodes batched vs episodes run one at a time.
+
+    Batched: :class:`~torchrl_ebm.envs.OGBenchVectorEnv` (default) and the ``SerialEnv`` of wrapped
+    envs. One at a time: ``eval_single_episodes`` episodes (tasks 1..5 in turn) with the wrapped
+    TorchRL env, as a user would loop over episodes; the rate is per env step, so the episode
+    count does not matter.
+    """
     enc = HilbertEncoder(2, num_cells=(256, 256, 256))
-    policy = RefinementActor(EnergyPlanner(enc, TransitionEnergy(32)), make_skill_actor(2, 32, 2, num_cells=(256,) * 3))
-    n = int(cfg.eval_episodes_per_task)
-    batched = evaluate_goal_policy(policy, "pointmaze-medium-navigate", episodes_per_task=n,
-                                   max_episode_steps=cfg.eval_max_steps, progress=False)
-    single_seconds = 0.0
-    for k in range(n):  # the same number of env steps, one episode at a time (task 1 only, then scaled)
+    planner = EnergyPlanner(enc, TransitionEnergy(32), steps=int(cfg.planner_steps))
+    policy = RefinementActor(planner, make_skill_actor(2, 32, 2, num_cells=(256,) * 3))
+    n, steps = int(cfg.eval_episodes_per_task), cfg.eval_max_steps
+    out = {"episodes_batched": 5 * n, "max_episode_steps": steps}
+    for name, vectorized in (("batched_vector", True), ("batched_serial", False)):
+        r = evaluate_goal_policy(policy, "pointmaze-medium-navigate", episodes_per_task=n, max_episode_steps=steps,
+                                 progress=False, vectorized=vectorized)
+        out[f"{name}_env_steps_per_second"] = r["env_steps"] / r["seconds"]
+    env_steps, seconds = 0, 0.0
+    for k in range(int(cfg.eval_single_episodes)):
         r = evaluate_goal_policy(policy, "pointmaze-medium-navigate", episodes_per_task=1, task_ids=[1 + k % 5],
-                                 max_episode_steps=cfg.eval_max_steps, seed=k, progress=False)
-        single_seconds += r["seconds"] / max(r["env_steps"], 1)
-    return {"batched_env_steps_per_second": batched["env_steps"] / batched["seconds"],
-            "single_env_steps_per_second": n / single_seconds,
-            "episodes_batched": 5 * n}
+                                 max_episode_steps=steps, seed=k, progress=False, vectorized=False)
+        env_steps, seconds = env_steps + r["env_steps"], seconds + r["seconds"]
+    out["single_env_steps_per_second"] = env_steps / seconds
+    out["speedup"] = out["batched_vector_env_steps_per_second"] / out["single_env_steps_per_second"]
+    return out
 
 
 def run_benchmark(cfg: DictConfig) -> dict:
@@ -171,8 +182,10 @@ def to_markdown(res: dict) -> str:
     for name, e in res["sizes"].items():
         lines.append(f"| {name} | " + ", ".join(f"{k.split('batch')[1]}: {v:.2f}" for k, v in e["planner"].items()) + " |")
     ev = res["evaluation"]
-    lines += ["", f"Evaluation: batched {ev['batched_env_steps_per_second']:.0f} env steps/s "
-              f"({ev['episodes_batched']} episodes) vs one at a time {ev['single_env_steps_per_second']:.0f}."]
+    lines += ["", f"Evaluation ({ev['episodes_batched']} episodes batched, at most {ev['max_episode_steps']} steps): "
+              f"vector env {ev['batched_vector_env_steps_per_second']:.0f} env steps/s, SerialEnv "
+              f"{ev['batched_serial_env_steps_per_second']:.0f}, one episode at a time "
+              f"{ev['single_env_steps_per_second']:.0f} ({ev['speedup']:.1f}x)."]
     return "\n".join(lines)
 
 

@@ -5,10 +5,11 @@ sizes: [cpu, paper]
 warmup_steps: 5
 timed_steps: 30
 planner_batches: [1, 250]
-planner_steps: 3
+planner_steps: 1              # the default planner.steps of train_ebm
 planner_repeats: 50
-eval_episodes_per_task: 10   # batched evaluation of 5 x N episodes vs N one-at-a-time episodes
-eval_max_steps: 200
+eval_episodes_per_task: 50   # batched evaluation of 5 x N episodes (OGBench: N = 50) ...
+eval_single_episodes: 10     # ... vs this many episodes one at a time (rate per env step)
+eval_max_steps: 1000
 threads: null                # torch threads (null: torch's default)
 
 hydra:

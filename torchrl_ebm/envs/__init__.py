@@ -6,5 +6,6 @@ from torchrl_ebm.envs.ogbench_env import (
     OGBenchInfoReader,
     TaskResetWrapper,
 )
+from torchrl_ebm.envs.vector_env import OGBenchVectorEnv
 
-__all__ = ["make_ogbench_env", "make_task_batch_env", "OGBenchInfoReader", "TaskResetWrapper", "NUM_EVAL_TASKS"]
+__all__ = ["OGBenchVectorEnv", "make_ogbench_env", "make_task_batch_env", "OGBenchInfoReader", "TaskResetWrapper", "NUM_EVAL_TASKS"]

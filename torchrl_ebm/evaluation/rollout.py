@@ -12,6 +12,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
 from torchrl_ebm.envs.ogbench_env import make_task_batch_env, NUM_EVAL_TASKS
+from torchrl_ebm.envs.vector_env import OGBenchVectorEnv
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.tasks import OGBenchTask, get_task
 
@@ -27,6 +28,7 @@ def evaluate_goal_policy(
     seed: int = 0,
     max_episode_steps: int | None = None,
     progress: bool = True,
+    vectorized: bool = True,
 ) -> dict:
     """Success rates of a goal-conditioned policy on a task's evaluation tasks (OGBench protocol).
 
@@ -45,6 +47,8 @@ def evaluate_goal_policy(
         seed: worker ``w`` is seeded ``seed + w``.
         max_episode_steps: override the task's episode length (1000).
         progress: tqdm bar over env steps.
+        vectorized: step all episodes in one :class:`~torchrl_ebm.envs.OGBenchVectorEnv` (default)
+            or as a torchrl ``SerialEnv`` of wrapped envs (same episodes, slower).
 
     Returns:
         ``{"per_task": {"task1": rate, ...}, "overall": mean over tasks, "episodes_per_task",
@@ -55,7 +59,10 @@ def evaluate_goal_policy(
         raise OGBenchInputError(f"episodes_per_task must be >= 1, got {episodes_per_task}")
     steps = task.eval_episode_length if max_episode_steps is None else int(max_episode_steps)
     worker_tasks = [int(k) for k in task_ids for _ in range(episodes_per_task)]
-    env = make_task_batch_env(task, worker_tasks, seed=seed, max_episode_steps=steps)
+    if vectorized:
+        env = OGBenchVectorEnv(task, worker_tasks, seed=seed, max_episode_steps=steps)
+    else:
+        env = make_task_batch_env(task, worker_tasks, seed=seed, max_episode_steps=steps)
     start = time.perf_counter()
     n = len(worker_tasks)
     finished = torch.zeros(n, dtype=torch.bool)
