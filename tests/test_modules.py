@@ -63,3 +63,30 @@ def test_skill_networks():
     assert q["state_action_value"].shape == (4, 2)
     v = make_skill_value(2, 8, num_cells=(16,))(td.clone())
     assert v["state_value"].shape == (4, 1)
+
+
+def test_member_inference_cache_follows_updates_swaps_and_copies():
+    import copy
+
+    from tensordict import TensorDict
+
+    from torchrl_ebm.modules import HilbertEncoder
+
+    torch.manual_seed(0)
+    enc = HilbertEncoder(2, latent_dim=4, num_cells=(8,))
+    x = torch.randn(5, 2)
+    with_grad = enc.encode(x).detach()
+    with torch.no_grad():
+        torch.testing.assert_close(enc.encode(x), with_grad, rtol=0, atol=0)  # the cached copy is member 0
+        twin = copy.deepcopy(enc)
+        for p in enc.parameters():
+            p.add_(0.1)  # an optimizer step: in place
+        moved = enc.encode(x)
+        assert not torch.equal(moved, with_grad)
+        torch.testing.assert_close(twin.encode(x), with_grad, rtol=0, atol=0)  # a copy keeps its own weights
+        other = TensorDict.from_module(twin).clone().apply_(lambda t: t.add_(1.0))
+        with other.to_module(enc):  # swapped parameters (e.g. a target network) are used, not the cache
+            swapped = enc.encode(x)
+        with torch.enable_grad(), other.to_module(enc):
+            torch.testing.assert_close(swapped, enc.encode(x).detach(), rtol=0, atol=0)
+        torch.testing.assert_close(enc.encode(x), moved, rtol=0, atol=0)

@@ -1,6 +1,7 @@
 """Ensembles as stacked parameters called under ``torch.vmap``."""
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 
 import torch
@@ -46,6 +47,8 @@ class StackedEnsemble(nn.Module):
         # A parameter-free skeleton the stacked parameters are swapped into (not a submodule,
         # so its placeholder tensors are neither trained nor saved).
         object.__setattr__(self, "_skeleton", members[0].to("meta"))
+        self._inference_members: dict[int, tuple[int, nn.Module]] = {}
+        self._first_key = next(iter(self.params.keys(True, True)))
 
     def _call_member(self, params: TensorDict, *inputs: torch.Tensor) -> torch.Tensor:
         with params.to_module(self._skeleton):
@@ -58,5 +61,20 @@ class StackedEnsemble(nn.Module):
         return torch.stack([self._call_member(self.params[k], *inputs) for k in range(self.size)])
 
     def member(self, k: int, *inputs: torch.Tensor) -> torch.Tensor:
-        """Output of member ``k`` only: ``[*B, out]``."""
-        return self._call_member(self.params[k], *inputs)
+        """Output of member ``k`` only: ``[*B, out]``.
+
+        With gradients disabled (planning, evaluation) it runs a cached plain copy of the module
+        whose parameters are views of member ``k``'s stacked ones (so it follows training and
+        ``load_state_dict``), skipping the per-call parameter swap.
+        """
+        if torch.is_grad_enabled():
+            return self._call_member(self.params[k], *inputs)
+        # valid while the stacked tensors are the same storage (in-place updates, load_state_dict);
+        # rebuilt when they are swapped (to_module with other params), copied or moved
+        ptr = self.params.get(self._first_key).data_ptr()
+        cached = self._inference_members.get(k)
+        if cached is None or cached[0] != ptr:
+            module = copy.deepcopy(self._skeleton)
+            self.params[k].detach().to_module(module)
+            cached = self._inference_members[k] = (ptr, module)
+        return cached[1](*inputs)

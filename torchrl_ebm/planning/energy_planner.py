@@ -42,9 +42,8 @@ class LatentPlanner(nn.Module):
         return result.final.reshape(shape)
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor):
-        with torch.no_grad():
-            z_t = self.encoder.encode(observation)
-            z_g = self.encoder.encode(goal)
+        with torch.no_grad():  # one encoder call for both
+            z_t, z_g = self.encoder.encode(torch.stack([observation, goal])).unbind(0)
         x = self.subgoal(z_t, z_g)
         return z_t, x, unit_direction(z_t, x)
 
