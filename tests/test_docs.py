@@ -1,0 +1,59 @@
+"""The documentation builds (mkdocs --strict) and its API pages name real, exported objects."""
+import importlib
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+API = ROOT / "docs" / "api"
+DIRECTIVE = re.compile(r"^:::\s+(\S+)", re.MULTILINE)
+SUBPACKAGES = ("data", "envs", "modules", "objectives", "planning", "evaluation", "viz")
+
+
+def _identifiers(page: Path) -> list[str]:
+    return DIRECTIVE.findall(page.read_text())
+
+
+def _resolve(identifier: str):
+    """Import the longest importable module prefix of ``identifier``, then walk the attributes."""
+    parts = identifier.split(".")
+    for cut in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:cut]))
+        except ImportError:
+            continue
+        for attr in parts[cut:]:
+            obj = getattr(obj, attr)
+        return obj
+    raise ImportError(identifier)
+
+
+def test_mkdocs_build_strict(tmp_path):
+    pytest.importorskip("mkdocs")
+    pytest.importorskip("mkdocstrings_handlers.python")
+    site = tmp_path / "site"
+    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(ROOT / "mkdocs.yml"),
+                           "-d", str(site)], cwd=ROOT, capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    html = (site / "api" / "objectives" / "index.html").read_text()
+    assert "EnergyShapingLoss" in html
+    assert "Shapes an energy into a convex-like basin" in html  # the docstring itself was rendered
+
+
+@pytest.mark.parametrize("page", sorted(API.glob("*.md")), ids=lambda p: p.name)
+def test_api_identifiers_import(page):
+    identifiers = _identifiers(page)
+    assert identifiers, f"{page} has no ::: blocks"
+    for identifier in identifiers:
+        _resolve(identifier)  # raises ImportError / AttributeError for a stale name
+
+
+@pytest.mark.parametrize("name", SUBPACKAGES)
+def test_api_page_covers_all_exports(name):
+    module = importlib.import_module(f"torchrl_ebm.{name}")
+    documented = {i.rsplit(".", 1)[1] for i in _identifiers(API / f"{name}.md")}
+    missing = [n for n in module.__all__ if n not in documented]
+    assert not missing, f"docs/api/{name}.md lacks ::: blocks for {missing}"
