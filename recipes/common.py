@@ -20,6 +20,17 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
+def resolve_device(name: str) -> torch.device:
+    """``cfg.device`` as a torch device, with a clear error when it is not available here."""
+    try:
+        device = torch.device(name)
+    except RuntimeError as err:
+        raise OGBenchInputError(f"device={name!r} is not a torch device (cpu, cuda, cuda:1, ...)") from err
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise OGBenchInputError(f"device={name!r} was asked for but CUDA is not available on this machine")
+    return device
+
+
 def make_goal_buffers(cfg: DictConfig, *, batch_size: int, actor_goals: GoalSampling | None = None):
     """Train and validation :class:`GoalConditionedReplayBuffer` for ``cfg.task``."""
     kw = dict(data_dir=cfg.data.data_dir, root=cfg.data.cache_dir)

@@ -9,9 +9,11 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictSequential
 
-from common import check_resume, log_metrics, make_logger, MetricMeans, resume_signature, seed_everything, \
+from common import check_resume, log_metrics, make_logger, MetricMeans, resolve_device, resume_signature, \
+    seed_everything, \
     training_loop
 from hilp import load_hilp_model
+from torchrl_ebm.devices import module_device
 from torchrl_ebm.checkpoint import atomic_write_text, load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from torchrl_ebm.data import GoalConditionedReplayBuffer, GoalSampling, OGBenchExperienceReplay, ValueGuidedRelabel
 from torchrl_ebm.errors import OGBenchInputError
@@ -59,10 +61,10 @@ def make_relabel(cfg: DictConfig, task: str, encoder, encode, train_rb) -> Value
     ds = OGBenchExperienceReplay(task, split="train", data_dir=cfg.data.data_dir, root=cfg.data.cache_dir)
     with torch.no_grad():
         idx = torch.randint(len(ds), (int(rc.candidates),))
-        candidates = encoder.encode(ds[idx]["observation"])
+        candidates = encoder.encode(ds[idx]["observation"].to(module_device(encoder)))
         radius = rc.radius
         if radius is None:  # a high quantile of the k-step pairs' latent lengths (stitch data hover half the time)
-            pairs = torch.cat([encode(train_rb.sample()) for _ in range(8)])
+            pairs = torch.cat([encode(train_rb.sample().to(module_device(encoder))) for _ in range(8)])
             radius = float((pairs["target_latent"] - pairs["latent"]).norm(dim=-1).quantile(float(rc.radius_quantile)))
     return ValueGuidedRelabel(candidates, p_random=float(rc.p_random), radius=float(radius), num_knns=int(rc.knns),
                               max_recursions=int(rc.max_recursions))
@@ -109,7 +111,8 @@ def basin_report(energy, encode, val_rb, alpha: float, cfg: DictConfig) -> list[
         torch.manual_seed(cfg.seed)
         n = int(cfg.eval.basin_states)
         with torch.no_grad():
-            parts = [encode(val_rb.sample()) for _ in range(-(-n // cfg.train.batch_size))]
+            device = module_device(energy)
+            parts = [encode(val_rb.sample().to(device)) for _ in range(-(-n // cfg.train.batch_size))]
         batch = torch.cat(parts)[:n]
         return [basin_statistics(energy, batch["latent"], batch["goal_latent"], init_noise=cfg.eval.basin_init_noise,
                                  steps=int(s), step_size=alpha) for s in cfg.eval.basin_steps]
@@ -124,7 +127,9 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
     atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     task = resolve_task(cfg)
     seed_everything(cfg.seed)
+    device = resolve_device(cfg.device)
     hilp = load_hilp_model(cfg.hilp_checkpoint)
+    hilp["encoder"], hilp["actor"] = hilp["encoder"].to(device), hilp["actor"].to(device)
     encoder = hilp["encoder"].requires_grad_(False)  # frozen: never trained here
     encode = latent_encoder(encoder)
     train_rb, val_rb = make_ebm_buffers(cfg, task)
@@ -134,14 +139,14 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
         encode = TensorDictSequential(encode, relabel)
         print(f"value-guided relabelling: p_random={relabel.p_random}, radius={relabel.radius:.2f}")
 
-    energy = TransitionEnergy(encoder.latent_dim, num_cells=tuple(cfg.model.energy_hidden))
+    energy = TransitionEnergy(encoder.latent_dim, num_cells=tuple(cfg.model.energy_hidden)).to(device)
     lc = cfg.loss
     loss = EnergyShapingLoss(energy, alpha_init=lc.alpha_init, step_size_spread=lc.step_size_spread,
                              min_steps=lc.min_steps, max_steps=lc.max_steps, langevin_noise=lc.langevin_noise,
                              init_noise=lc.init_noise, loss_on=lc.loss_on, composed_in_training=lc.composed_in_training,
                              detach_between_steps=lc.detach_between_steps, replay_fraction=lc.replay_fraction,
                              replay_capacity=lc.replay_capacity, contrastive_coef=lc.contrastive_coef,
-                             energy_reg_coef=lc.energy_reg_coef)
+                             energy_reg_coef=lc.energy_reg_coef).to(device)
     optimizer = torch.optim.Adam([
         {"params": list(energy.parameters()), "lr": cfg.optim.lr},
         {"params": [loss.log_alpha], "lr": cfg.optim.alpha_lr},
@@ -186,7 +191,7 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
             try:
                 for _ in range(cfg.train.val_batches):
                     with torch.no_grad():
-                        batch = encode(val_rb.sample())
+                        batch = encode(val_rb.sample().to(device))
                     val.add(loss(batch))
             finally:
                 loss.replay_buffer = replay
@@ -195,7 +200,8 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
     logger = make_logger(cfg, run_dir)
     start_time = time.perf_counter()
     step, stopped = training_loop(
-        step=step, total_steps=int(cfg.train.steps), sample=train_rb.sample, update=update, checkpoint=checkpoint,
+        step=step, total_steps=int(cfg.train.steps), sample=lambda: train_rb.sample().to(device, non_blocking=True),
+        update=update, checkpoint=checkpoint,
         train_cfg=cfg.train, logger=logger, validate=validate,
         postfix=lambda m: {"dist": f"{m['ebm/final_distance_fresh']:.3f}", "cos": f"{m['ebm/direction_cosine']:.2f}"},
         desc=f"ebm {task}", progress=progress,

@@ -9,8 +9,10 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torchrl.objectives import SoftUpdate
 
-from common import check_resume, log_metrics, make_goal_buffers, make_logger, MetricMeans, resume_signature, \
+from common import check_resume, log_metrics, make_goal_buffers, make_logger, MetricMeans, resolve_device, \
+    resume_signature, \
     seed_everything, training_loop
+from torchrl_ebm.devices import module_device
 from torchrl_ebm.checkpoint import atomic_write_text, load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from torchrl_ebm.evaluation import evaluate_goal_policy, latent_maze_distance_correlation
 from torchrl_ebm.modules import HilbertEncoder, make_skill_actor, make_skill_critic, make_skill_value
@@ -60,7 +62,7 @@ def make_planner(encoder: HilbertEncoder, dataset, eval_cfg) -> MidpointPlanner:
     """HILP-Plan: latents of ``planning_states`` uniformly sampled dataset states."""
     idx = torch.randint(len(dataset), (int(eval_cfg.planning_states),))
     with torch.no_grad():
-        latents = encoder.encode(dataset[idx]["observation"])
+        latents = encoder.encode(dataset[idx]["observation"].to(module_device(encoder)))
     return MidpointPlanner(latents, num_recursions=eval_cfg.planning_recursions, num_knns=eval_cfg.planning_knns)
 
 
@@ -90,9 +92,10 @@ def train_hilp(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) -
     atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     task = get_task(cfg.task)
     seed_everything(cfg.seed)
+    device = resolve_device(cfg.device)
     dataset, train_rb, val_rb = make_goal_buffers(cfg, batch_size=cfg.train.batch_size)
 
-    modules = make_hilp_modules(cfg.model, task.observation_dim, task.action_dim)
+    modules = {k: m.to(device) for k, m in make_hilp_modules(cfg.model, task.observation_dim, task.action_dim).items()}
     hilbert_loss = HilbertRepresentationLoss(modules["encoder"], expectile=cfg.loss.hilbert_expectile,
                                              discount=cfg.loss.discount)
     skill_loss = SkillPolicyLoss(modules["actor"], modules["critic"], modules["value"], modules["encoder"],
@@ -140,7 +143,7 @@ def train_hilp(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) -
         with torch.no_grad(), torch.random.fork_rng():
             val = MetricMeans()
             for _ in range(cfg.train.val_batches):
-                val.add(losses(val_rb.sample())[1])
+                val.add(losses(val_rb.sample().to(device))[1])
         return val.pop()
 
     history = []
@@ -153,7 +156,8 @@ def train_hilp(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) -
     logger = make_logger(cfg, run_dir)
     start_time = time.perf_counter()
     step, stopped = training_loop(
-        step=step, total_steps=int(cfg.train.steps), sample=train_rb.sample, update=update, checkpoint=checkpoint,
+        step=step, total_steps=int(cfg.train.steps), sample=lambda: train_rb.sample().to(device, non_blocking=True),
+        update=update, checkpoint=checkpoint,
         train_cfg=cfg.train, logger=logger, validate=validate, periodic=[(cfg.eval.interval, periodic_eval)],
         postfix=lambda m: {"hilbert": f"{m['loss_hilbert']:.3f}", "actor": f"{m['loss_actor']:.3f}"},
         desc=f"hilp {task.name}", progress=progress,

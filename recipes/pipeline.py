@@ -43,7 +43,7 @@ def _stage_config(name: str, overrides: list[str]) -> DictConfig:
 
 
 def _common(cfg: DictConfig) -> list[str]:
-    out = [f"task={cfg.task}", f"seed={cfg.seed}", f"size={cfg.size}"]
+    out = [f"task={cfg.task}", f"seed={cfg.seed}", f"size={cfg.size.name}", f"device={cfg.device}"]
     if cfg.data_dir:
         out.append(f"data.data_dir={cfg.data_dir}")
     if cfg.cache_dir:
@@ -111,12 +111,13 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True)
     start = time.perf_counter()
     if not all(p.exists() for p in dataset_paths(task, cfg.data_dir)):
         gen = cfg.get("generate") or {}
-        generate_dataset(task, cfg.data_dir, seed=cfg.seed, num_episodes=gen.get("num_episodes"),
+        generate_dataset(task, cfg.data_dir, seed=cfg.data_seed, num_episodes=gen.get("num_episodes"),
                          episode_length=gen.get("episode_length"), progress=progress)
     walls["dataset"] = time.perf_counter() - start
 
     hilp_dir, start = run_dir / "hilp", time.perf_counter()
-    hilp_cfg = _stage_config("train_hilp", _common(cfg) + list(cfg.hilp_overrides))
+    base = [f"train.steps={cfg.size.pipeline_hilp_steps}", "eval.interval=0"]
+    hilp_cfg = _stage_config("train_hilp", _common(cfg) + base + list(cfg.hilp_overrides))
     if not (hilp_dir / HILP_FILE).exists() or not (hilp_dir / "results.json").exists():
         train_hilp(hilp_cfg, hilp_dir, progress=progress)
     walls["hilp"] = time.perf_counter() - start
@@ -137,7 +138,7 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True)
     hilp_res = json.loads((hilp_dir / "results.json").read_text())
     ebm_res = json.loads((ebm_dir / "results.json").read_text())
     results = {
-        "task": task.name, "seed": cfg.seed, "size": cfg.size,
+        "task": task.name, "seed": cfg.seed, "size": cfg.size.name,
         "evaluation": {m: ebm_res["final"][m] for m in ("ebm", "hilp") if m in ebm_res["final"]},
         "hilp_plan": hilp_res["final"].get("hilp_plan"),
         "latent_maze_spearman": hilp_res["final"]["latent_maze_correlation"]["spearman"],

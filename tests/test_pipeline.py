@@ -32,3 +32,30 @@ def test_smoke_pipeline(tmp_path):
         again = run_pipeline(cfg, run, progress=False)
         assert (run / "ebm" / "ebm_model.pt").stat().st_mtime_ns == mtime
         assert again["wall_seconds"]["hilp"] < 1.0 and again["wall_seconds"]["ebm"] < 1.0
+        assert saved["size"] == "tiny" and saved["config"]["hilp"]["train"]["steps"] == 20
+
+
+def test_pipeline_config_overrides_size_steps_and_sweep_layout():
+    with initialize_config_dir(config_dir=str(RECIPES / "config"), version_base="1.3"):
+        cfg = compose("pipeline", overrides=["size=paper", 'hilp_overrides=["train.steps=7"]'],
+                      return_hydra_config=True)
+        assert cfg.size.name == "paper" and cfg.size.pipeline_hilp_steps == 1_000_000
+        assert list(cfg.hilp_overrides) == ["train.steps=7"]
+        assert cfg.hydra.sweep.dir == "outputs/pipeline"
+        default = compose("pipeline")
+        assert default.size.name == "cpu" and default.size.pipeline_hilp_steps == 30000 and default.data_seed == 0
+
+
+def test_unavailable_device_is_a_clear_error():
+    import pytest
+    import torch
+    from common import resolve_device
+
+    from torchrl_ebm.errors import OGBenchInputError
+
+    assert resolve_device("cpu") == torch.device("cpu")
+    with pytest.raises(OGBenchInputError, match="not a torch device"):
+        resolve_device("gpu0")
+    if not torch.cuda.is_available():
+        with pytest.raises(OGBenchInputError, match="CUDA is not available"):
+            resolve_device("cuda")

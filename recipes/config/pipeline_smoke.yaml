@@ -1,9 +1,9 @@
 # The whole chain in about a minute (used by the tests): tiny networks, few steps, short episodes.
 defaults:
   - pipeline
+  - override size: tiny
   - _self_
 
-size: tiny
 # a tiny dataset must never land where the full one is expected
 data_dir: outputs/pipeline_smoke/data
 cache_dir: outputs/pipeline_smoke/cache

@@ -5,6 +5,8 @@ import numpy as np
 import torch
 from scipy.stats import spearmanr
 
+from torchrl_ebm.devices import module_device
+
 from torchrl_ebm.maze import maze_layout
 from torchrl_ebm.modules.hilbert import HilbertEncoder
 from torchrl_ebm.tasks import OGBenchTask, get_task
@@ -51,7 +53,7 @@ def latent_maze_distance_correlation(
     layout = maze_layout(task.maze)
     refs = reference_xys if reference_xys is not None else task_start_xys(task)
     xy = observations[:, :2].cpu().numpy()
-    z = encoder.encode(observations)
+    z = encoder.encode(observations.to(module_device(encoder)))
     per_ref = []
     for ref in refs:
         i0 = int(np.argmin(((xy - np.asarray(ref)) ** 2).sum(-1)))

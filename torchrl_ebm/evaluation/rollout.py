@@ -11,6 +11,7 @@ from torchrl.envs import step_mdp
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
+from torchrl_ebm.devices import module_device
 from torchrl_ebm.envs.ogbench_env import make_task_batch_env, NUM_EVAL_TASKS
 from torchrl_ebm.envs.vector_env import OGBenchVectorEnv
 from torchrl_ebm.errors import OGBenchInputError
@@ -59,15 +60,16 @@ def evaluate_goal_policy(
         raise OGBenchInputError(f"episodes_per_task must be >= 1, got {episodes_per_task}")
     steps = task.eval_episode_length if max_episode_steps is None else int(max_episode_steps)
     worker_tasks = [int(k) for k in task_ids for _ in range(episodes_per_task)]
+    device = module_device(policy)  # the env's tensordicts are created where the policy lives
     if vectorized:
-        env = OGBenchVectorEnv(task, worker_tasks, seed=seed, max_episode_steps=steps)
+        env = OGBenchVectorEnv(task, worker_tasks, seed=seed, max_episode_steps=steps, device=device)
     else:
-        env = make_task_batch_env(task, worker_tasks, seed=seed, max_episode_steps=steps)
+        env = make_task_batch_env(task, worker_tasks, seed=seed, max_episode_steps=steps, device=device)
     start = time.perf_counter()
     n = len(worker_tasks)
-    finished = torch.zeros(n, dtype=torch.bool)
-    success = torch.zeros(n, dtype=torch.bool)
-    length = torch.full((n,), steps, dtype=torch.long)
+    finished = torch.zeros(n, dtype=torch.bool, device=device)
+    success = torch.zeros(n, dtype=torch.bool, device=device)
+    length = torch.full((n,), steps, dtype=torch.long, device=device)
     env_steps = 0
     try:
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -88,7 +90,7 @@ def evaluate_goal_policy(
                 td.pop("_step", None)
     finally:
         env.close()
-    ids = torch.tensor(worker_tasks)
+    ids, success, length = torch.tensor(worker_tasks), success.cpu(), length.cpu()
     per_task, lengths = {}, {}
     for k in task_ids:
         mask = ids == int(k)

@@ -6,3 +6,4 @@ steps: 50000
 eval_interval: 25000
 energy_hidden: [256, 256]
 ebm_steps: 10000
+pipeline_hilp_steps: 30000   # HILP steps in recipes/pipeline.py

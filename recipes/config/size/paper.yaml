@@ -6,3 +6,4 @@ steps: 1000000
 eval_interval: 100000
 energy_hidden: [512, 512, 512]
 ebm_steps: 1000000
+pipeline_hilp_steps: 1000000   # HILP steps in recipes/pipeline.py

@@ -6,3 +6,4 @@ steps: 20
 eval_interval: 0
 energy_hidden: [32]
 ebm_steps: 20
+pipeline_hilp_steps: 20   # HILP steps in recipes/pipeline.py
