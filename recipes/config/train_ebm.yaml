@@ -36,7 +36,7 @@ model:
 
 loss:
   alpha_init: 1.0
-  step_size_spread: 2.0     # per-row alpha ~ U[alpha/s, alpha*s]
+  step_size_spread: 2.0     # per-row alpha log-uniform in [alpha/s, alpha*s]
   min_steps: 2
   max_steps: 3
   langevin_noise: 0.0       # max Langevin std (randomised per iteration in [0, max])

@@ -35,8 +35,8 @@ class EnergyShapingLoss(LossModule):
                     = ||x_I - z_target||^2                  (``loss_on="final"``)
 
     averaged over rows (squared error summed over latent dims). Per iteration (variable-horizon
-    refinement, EBT): I ~ U{min_steps..max_steps}, per-row alpha_b ~ U[alpha / s, alpha * s]
-    (s = ``step_size_spread``) and sigma ~ U[0, ``langevin_noise``]; ``alpha = exp(log_alpha)``
+    refinement, EBT): I ~ U{min_steps..max_steps}, per-row alpha_b = alpha * exp(u) with
+    u ~ U[-log s, log s] (log-uniform in [alpha / s, alpha * s], s = ``step_size_spread``) and sigma ~ U[0, ``langevin_noise``]; ``alpha = exp(log_alpha)``
     is learnable (clamped >= 1e-4, as EBT). A FIFO replay buffer (a torchrl ``ReplayBuffer``) of
     earlier rows with their final refined candidates adds ``replay_fraction * B`` rows per
     batch that start from those stored candidates (EBT's ``CausalReplayBuffer``: rows appended,
