@@ -19,7 +19,8 @@ from hilp import make_hilp_modules
 from torchrl_ebm.checkpoint import atomic_write_text
 from torchrl_ebm.evaluation import evaluate_goal_policy
 from torchrl_ebm.modules import HilbertEncoder, make_skill_actor, TransitionEnergy
-from torchrl_ebm.objectives import EnergyShapingLoss, HilbertRepresentationLoss, SkillPolicyLoss
+from torchrl_ebm.objectives import EnergyShapingLoss, HilbertRepresentationLoss, sample_unit_skills, SeedStack, \
+    SkillPolicyLoss
 from torchrl_ebm.planning import EnergyPlanner, RefinementActor
 
 CONFIG_DIR = Path(__file__).resolve().parent / "config"
@@ -91,6 +92,53 @@ def bench_hilp(size: DictConfig, cfg: DictConfig) -> dict:
     return dict(zip(("steps_per_second", "flops_per_step"), _measure(step, cfg.warmup_steps, cfg.timed_steps)))
 
 
+def _hilp_box(size: DictConfig, seed: int) -> torch.nn.ModuleDict:
+    torch.manual_seed(seed)
+    model_cfg = OmegaConf.create({"hidden": list(size.hidden), "latent_dim": 32, "encoder_ensemble": 2,
+                                  "critic_ensemble": 2, "layer_norm": True})
+    m = make_hilp_modules(model_cfg, 2, 2)
+    return torch.nn.ModuleDict(dict(hilbert=HilbertRepresentationLoss(m["encoder"]),
+                                    skill=SkillPolicyLoss(m["actor"], m["critic"], m["value"], m["encoder"]),
+                                    encoder=m["encoder"]))
+
+
+def _hilp_losses(box, batch: TensorDict) -> TensorDict:
+    out = box["hilbert"](batch).update(box["skill"](batch))
+    return out.select(*[k for k in out.keys() if k.startswith("loss_")])
+
+
+def bench_seed_stack(size: DictConfig, cfg: DictConfig) -> dict:
+    """S seeds of the HILP update: one :class:`SeedStack` (vmapped) step vs S separate steps."""
+    n, b = int(cfg.seed_stack_seeds), int(size.batch_size)
+    batch = TensorDict({k: torch.stack([v] * n) for k, v in _hilp_batch(b).items(True, True)}, [n, b])
+    batch["skill"] = sample_unit_skills(n * b, 32).view(n, b, 32)
+    stack = SeedStack([_hilp_box(size, s) for s in range(n)], _hilp_losses)
+    opt = torch.optim.Adam(stack.parameters(), lr=3e-4)
+
+    def stacked_step():
+        opt.zero_grad()
+        sum(v.sum() for v in stack(batch).values()).backward()
+        stack.soft_update(0.005)
+        opt.step()
+
+    boxes = [_hilp_box(size, s) for s in range(n)]
+    opts = [torch.optim.Adam(bx.parameters(), lr=3e-4) for bx in boxes]
+    ups = [[SoftUpdate(bx["hilbert"], tau=0.005), SoftUpdate(bx["skill"], tau=0.005)] for bx in boxes]
+
+    def separate_steps():
+        for s in range(n):
+            opts[s].zero_grad()
+            sum(_hilp_losses(boxes[s], batch[s]).values()).backward()
+            for u in ups[s]:
+                u.step()
+            opts[s].step()
+
+    stacked, _ = _measure(stacked_step, cfg.warmup_steps, cfg.timed_steps)
+    separate, _ = _measure(separate_steps, cfg.warmup_steps, cfg.timed_steps)
+    return {"seeds": n, "stacked_seed_steps_per_second": n * stacked,
+            "separate_seed_steps_per_second": n * separate, "gain": stacked / separate}
+
+
 def bench_ebm(size: DictConfig, cfg: DictConfig) -> dict:
     energy = TransitionEnergy(32, num_cells=tuple(size.energy_hidden))
     loss = EnergyShapingLoss(energy, min_steps=3, max_steps=3)
@@ -160,6 +208,8 @@ def run_benchmark(cfg: DictConfig) -> dict:
     for name in cfg.sizes:
         size = OmegaConf.load(CONFIG_DIR / "size" / f"{name}.yaml")
         entry = {"hilp": bench_hilp(size, cfg), "ebm": bench_ebm(size, cfg), "planner": bench_planner(size, cfg)}
+        if name in cfg.seed_stack_sizes:
+            entry["seed_stack"] = bench_seed_stack(size, cfg)
         for loss in ("hilp", "ebm"):
             e = entry[loss]
             e["gflops_per_second"] = e["flops_per_step"] * e["steps_per_second"] / 1e9
@@ -181,6 +231,12 @@ def to_markdown(res: dict) -> str:
     lines += ["", "| size | planner decision (ms) |", "|---|---|"]
     for name, e in res["sizes"].items():
         lines.append(f"| {name} | " + ", ".join(f"{k.split('batch')[1]}: {v:.2f}" for k, v in e["planner"].items()) + " |")
+    for name, e in res["sizes"].items():
+        if "seed_stack" in e:
+            x = e["seed_stack"]
+            lines.append(f"\nHILP, {x['seeds']} seeds at {name} size: one vmapped SeedStack update "
+                         f"{x['stacked_seed_steps_per_second']:.1f} seed-steps/s vs separate updates "
+                         f"{x['separate_seed_steps_per_second']:.1f} ({x['gain']:.2f}x).")
     ev = res["evaluation"]
     lines += ["", f"Evaluation ({ev['episodes_batched']} episodes batched, at most {ev['max_episode_steps']} steps): "
               f"vector env {ev['batched_vector_env_steps_per_second']:.0f} env steps/s, SerialEnv "

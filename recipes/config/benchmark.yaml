@@ -10,6 +10,8 @@ planner_repeats: 50
 eval_episodes_per_task: 50   # batched evaluation of 5 x N episodes (OGBench: N = 50) ...
 eval_single_episodes: 10     # ... vs this many episodes one at a time (rate per env step)
 eval_max_steps: 1000
+seed_stack_seeds: 5           # HILP with S seeds in one vmapped update (SeedStack) vs S separate updates
+seed_stack_sizes: [cpu]
 threads: null                # torch threads (null: torch's default)
 
 hydra:

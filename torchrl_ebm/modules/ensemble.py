@@ -67,11 +67,12 @@ class StackedEnsemble(nn.Module):
         whose parameters are views of member ``k``'s stacked ones (so it follows training and
         ``load_state_dict``), skipping the per-call parameter swap.
         """
-        if torch.is_grad_enabled():
-            return self._call_member(self.params[k], *inputs)
+        first = self.params.get(self._first_key)
+        if torch.is_grad_enabled() or torch._C._functorch.is_functorch_wrapped_tensor(first):
+            return self._call_member(self.params[k], *inputs)  # training, or swapped in under vmap
         # valid while the stacked tensors are the same storage (in-place updates, load_state_dict);
         # rebuilt when they are swapped (to_module with other params), copied or moved
-        ptr = self.params.get(self._first_key).data_ptr()
+        ptr = first.data_ptr()
         cached = self._inference_members.get(k)
         if cached is None or cached[0] != ptr:
             module = copy.deepcopy(self._skeleton)

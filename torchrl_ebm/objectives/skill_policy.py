@@ -53,7 +53,8 @@ class SkillPolicyLoss(LossModule):
         max_weight: AWR weight cap (HILP: 100).
         discount: gamma (HILP: 0.99).
 
-    Reads ``observation``, ``("next", "observation")``, ``action``. Returns ``loss_value``,
+    Reads ``observation``, ``("next", "observation")``, ``action`` and, if present, ``skill`` (the
+    skills to train on; drawn uniformly on the sphere here otherwise). Returns ``loss_value``,
     ``loss_qvalue``, ``loss_actor`` and ``skill/*`` diagnostics.
 
     Examples:
@@ -162,7 +163,9 @@ class SkillPolicyLoss(LossModule):
             tensordict.get(("next", k.observation)),
             tensordict.get(k.action),
         )
-        skill = sample_unit_skills(obs.shape[0], self.skill_dim, device=obs.device)
+        skill = tensordict.get(k.skill, None)  # given (e.g. drawn per seed outside vmap) or drawn here
+        if skill is None:
+            skill = sample_unit_skills(obs.shape[0], self.skill_dim, device=obs.device)
         with torch.no_grad():
             phi = self.encoder.encode(torch.cat([obs, next_obs]))
             phi_s, phi_next = phi.split(obs.shape[0])
