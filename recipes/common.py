@@ -78,7 +78,7 @@ def log_metrics(logger, metrics: dict[str, float], step: int) -> None:
 
 def resume_signature(cfg: DictConfig, keys=("task", "seed", "data", "model", "loss", "optim")) -> str:
     """The config entries that must not change when a run is resumed (plus the batch size)."""
-    sub = {k: OmegaConf.to_container(cfg[k], resolve=True) if isinstance(cfg[k], DictConfig) else cfg[k] for k in keys}
+    sub = {k: OmegaConf.to_container(cfg[k], resolve=True) if OmegaConf.is_config(cfg[k]) else cfg[k] for k in keys}
     sub["batch_size"] = cfg.train.batch_size
     return json.dumps(sub, sort_keys=True)
 
