@@ -23,6 +23,7 @@ import yaml  # noqa: E402
 from omegaconf import DictConfig  # noqa: E402
 
 from torchrl_ebm.checkpoint import atomic_write_text  # noqa: E402
+from torchrl_ebm.errors import OGBenchInputError  # noqa: E402
 from torchrl_ebm.tasks import get_task  # noqa: E402
 from torchrl_ebm.viz import save_figure  # noqa: E402
 
@@ -30,15 +31,26 @@ METHOD_NAMES = {"ebm": "EBM (ours)", "hilp": "HILP", "hilp_plan": "HILP-Plan"}
 PUBLISHED = Path(__file__).resolve().parent / "config" / "published_ogbench.yaml"
 
 
-def collect(paths: list[str]) -> dict:
-    """``{(task, method): {seed: overall success}}`` from results.json files (last file wins per key)."""
+def collect(paths: list[str], size: str | None = None) -> dict:
+    """``{(task, method): {seed: overall success}}`` from results.json files (last file wins per key).
+
+    Runs of one budget only: ``size`` keeps those of that size; without it, files of several sizes
+    are refused (their seeds would be mixed in one cell).
+    """
     table = defaultdict(dict)
+    sizes = {}
     for path in paths:
         res = json.loads(Path(path).read_text())
+        if size is not None and res.get("size") != size:
+            continue
+        sizes.setdefault(res.get("size"), path)
         evaluation = res.get("evaluation") or res.get("final") or {}
         for method, ev in evaluation.items():
             if method in METHOD_NAMES and isinstance(ev, dict) and "overall" in ev:
                 table[(get_task(res["task"]).name, method)][int(res["seed"])] = 100.0 * ev["overall"]
+    if len(sizes) > 1:
+        raise OGBenchInputError(f"results of several sizes {sorted(map(str, sizes))} (e.g. {list(sizes.values())[:2]}); "
+                                f"pass size=<one of them>")
     return table
 
 
@@ -115,11 +127,11 @@ def plot_categories(tasks, methods, cells):
     return fig
 
 
-def build_table(run_globs: list[str], out: str | Path) -> dict:
+def build_table(run_globs: list[str], out: str | Path, size: str | None = None) -> dict:
     paths = sorted({p for g in run_globs for p in glob.glob(g, recursive=True)})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    tasks, methods, cells = summarise(collect(paths))
+    tasks, methods, cells = summarise(collect(paths, size))
     published = yaml.safe_load(PUBLISHED.read_text())
     write_table(out, tasks, methods, cells, published)
     save_figure(plot_maze_size(tasks, methods, cells), out / "success_vs_maze_size.png")
@@ -130,7 +142,7 @@ def build_table(run_globs: list[str], out: str | Path) -> dict:
 
 @hydra.main(config_path="config", config_name="table", version_base="1.3")
 def main(cfg: DictConfig) -> None:
-    info = build_table(list(cfg.runs), cfg.out)
+    info = build_table(list(cfg.runs), cfg.out, cfg.size)
     print((Path(cfg.out) / "table.md").read_text())
     print(f"{len(info['files'])} result files")
 

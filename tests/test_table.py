@@ -26,3 +26,19 @@ def test_table_mean_std_and_figures(tmp_path):
     assert "GCIQL (published)" in md and "| average | 45.0 | 27.5 |" in md
     for png in ("success_vs_maze_size.png", "success_per_category.png"):
         assert (tmp_path / "out" / png).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_table_refuses_mixed_sizes_and_filters_by_size(tmp_path):
+    import pytest
+
+    from torchrl_ebm.errors import OGBenchInputError
+
+    for name, size, ebm in (("a", "cpu", 0.6), ("b", "paper", 0.9)):
+        p = tmp_path / name / "results.json"
+        p.parent.mkdir(parents=True)
+        p.write_text(json.dumps({"task": "pointmaze-medium-navigate", "seed": 0, "size": size,
+                                 "evaluation": {"ebm": {"overall": ebm}}}))
+    with pytest.raises(OGBenchInputError, match="several sizes"):
+        build_table([str(tmp_path / "**" / "results.json")], tmp_path / "out")
+    build_table([str(tmp_path / "**" / "results.json")], tmp_path / "out", size="paper")
+    assert "| pointmaze-medium-navigate | 90.0 ± 0.0 (1) |" in (tmp_path / "out" / "table.md").read_text()
