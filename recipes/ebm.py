@@ -135,7 +135,8 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
     train_rb, val_rb = make_ebm_buffers(cfg, task)
 
     relabel = make_relabel(cfg, task, encoder, encode, train_rb)
-    if relabel is not None:
+    plain_encode = encode  # the data's own goals and targets (basin statistics)
+    if relabel is not None:  # training and validation batches
         encode = TensorDictSequential(encode, relabel)
         print(f"value-guided relabelling: p_random={relabel.p_random}, radius={relabel.radius:.2f}")
 
@@ -211,7 +212,7 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
 
     save_ebm_model(run_dir / MODEL_FILE, energy, loss, cfg, task, step)
     final = evaluate_ebm(hilp, energy, float(loss.alpha.detach()), cfg, task, progress=progress)
-    final["basin"] = basin_report(energy, encode, val_rb, float(loss.alpha.detach()), cfg)
+    final["basin"] = basin_report(energy, plain_encode, val_rb, float(loss.alpha.detach()), cfg)
     for method in ("ebm", "hilp"):
         if method in final:
             log_metrics(logger, {f"eval/{method}/overall_success": final[method]["overall"]}, step)

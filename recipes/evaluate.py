@@ -11,10 +11,12 @@ import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from common import resolve_device
 from ebm import load_ebm_model, make_ebm_policy
 from hilp import load_hilp_model
 from torchrl_ebm.checkpoint import atomic_write_text
 from torchrl_ebm.data import OGBenchExperienceReplay
+from torchrl_ebm.devices import module_device
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.evaluation import evaluate_goal_policy
 from torchrl_ebm.planning import make_hilp_policy, MidpointPlanner
@@ -31,12 +33,13 @@ def build_policy(cfg: DictConfig, model: dict, task: str):
             raise OGBenchInputError(f"policy=ebm needs ebm_checkpoint=<ebm_model.pt>; got {cfg.ebm_checkpoint!r}")
         ebm = load_ebm_model(cfg.ebm_checkpoint)
         step_size = ebm["alpha"] if cfg.energy_planner.step_size is None else float(cfg.energy_planner.step_size)
-        return make_ebm_policy(model, ebm["energy"], steps=cfg.energy_planner.steps, step_size=step_size)
+        energy = ebm["energy"].to(module_device(model["encoder"]))
+        return make_ebm_policy(model, energy, steps=cfg.energy_planner.steps, step_size=step_size)
     if cfg.policy == "hilp_plan":
         ds = OGBenchExperienceReplay(task, data_dir=cfg.data.data_dir, root=cfg.data.cache_dir)
         idx = torch.randint(len(ds), (int(cfg.planning.states),))
         with torch.no_grad():
-            latents = model["encoder"].encode(ds[idx]["observation"])
+            latents = model["encoder"].encode(ds[idx]["observation"].to(module_device(model["encoder"])))
         planner = MidpointPlanner(latents, num_recursions=cfg.planning.recursions, num_knns=cfg.planning.knns)
     return make_hilp_policy(model["encoder"], model["actor"], planner=planner)
 
@@ -46,6 +49,8 @@ def run_evaluation(cfg: DictConfig) -> dict:
     if not checkpoint.is_file():
         raise OGBenchInputError(f"{checkpoint}: checkpoint not found")
     model = load_hilp_model(checkpoint)
+    device = resolve_device(cfg.device)
+    model["encoder"], model["actor"] = model["encoder"].to(device), model["actor"].to(device)
     task = cfg.task or model["task"]
     torch.manual_seed(cfg.seed)
     policy = build_policy(cfg, model, task)

@@ -25,6 +25,7 @@ from torchrl_ebm.checkpoint import atomic_write_text
 from torchrl_ebm.data import OGBenchExperienceReplay
 from torchrl_ebm.data.generation import dataset_paths, generate_dataset
 from torchrl_ebm.envs import make_ogbench_env
+from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.maze import maze_layout
 from torchrl_ebm.planning import EnergyPlanner
 from torchrl_ebm.tasks import get_task
@@ -44,11 +45,23 @@ def _stage_config(name: str, overrides: list[str]) -> DictConfig:
 
 def _common(cfg: DictConfig) -> list[str]:
     out = [f"task={cfg.task}", f"seed={cfg.seed}", f"size={cfg.size.name}", f"device={cfg.device}"]
+    # every size field as set here (e.g. size.batch_size=512 on the pipeline's command line)
+    out += [f"size.{k}={OmegaConf.to_container(v) if OmegaConf.is_config(v) else v}".replace(" ", "")
+            for k, v in cfg.size.items() if k not in ("name", "pipeline_hilp_steps")]
     if cfg.data_dir:
         out.append(f"data.data_dir={cfg.data_dir}")
     if cfg.cache_dir:
         out.append(f"data.cache_dir={cfg.cache_dir}")
     return out
+
+
+def _check_finished_stage(stage_dir: Path, stage_cfg: DictConfig) -> None:
+    """A finished stage is reused only if it was run with the config composed now."""
+    saved = stage_dir / "config.yaml"
+    if saved.exists() and saved.read_text() != OmegaConf.to_yaml(stage_cfg, resolve=True):
+        raise OGBenchInputError(
+            f"{stage_dir} holds a finished stage trained with a different config than this run's (changed "
+            f"overrides, size or device?); use another run folder (hydra.run.dir=...) or delete {stage_dir}")
 
 
 def make_figures(cfg: DictConfig, run_dir: Path, hilp_path: Path, ebm_path: Path, planner_steps: int) -> dict[str, str]:
@@ -120,6 +133,8 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True)
     hilp_cfg = _stage_config("train_hilp", _common(cfg) + base + list(cfg.hilp_overrides))
     if not (hilp_dir / HILP_FILE).exists() or not (hilp_dir / "results.json").exists():
         train_hilp(hilp_cfg, hilp_dir, progress=progress)
+    else:
+        _check_finished_stage(hilp_dir, hilp_cfg)
     walls["hilp"] = time.perf_counter() - start
 
     ebm_dir, start = run_dir / "ebm", time.perf_counter()
@@ -129,6 +144,8 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True)
                             + list(cfg.ebm_overrides))
     if not (ebm_dir / EBM_FILE).exists() or not (ebm_dir / "results.json").exists():
         train_ebm(ebm_cfg, ebm_dir, progress=progress)
+    else:
+        _check_finished_stage(ebm_dir, ebm_cfg)
     walls["ebm"] = time.perf_counter() - start
 
     start = time.perf_counter()

@@ -50,7 +50,7 @@ def collect(paths: list[str], size: str | None = None) -> dict:
                 table[(get_task(res["task"]).name, method)][int(res["seed"])] = 100.0 * ev["overall"]
     if len(sizes) > 1:
         raise OGBenchInputError(f"results of several sizes {sorted(map(str, sizes))} (e.g. {list(sizes.values())[:2]}); "
-                                f"pass size=<one of them>")
+                                f"pass only_size=<one of them>")
     return table
 
 
@@ -142,7 +142,7 @@ def build_table(run_globs: list[str], out: str | Path, size: str | None = None) 
 
 @hydra.main(config_path="config", config_name="table", version_base="1.3")
 def main(cfg: DictConfig) -> None:
-    info = build_table(list(cfg.runs), cfg.out, cfg.size)
+    info = build_table(list(cfg.runs), cfg.out, cfg.only_size)
     print((Path(cfg.out) / "table.md").read_text())
     print(f"{len(info['files'])} result files")
 

@@ -3,12 +3,15 @@ import json
 import sys
 from pathlib import Path
 
+import pytest
 from hydra import compose, initialize_config_dir
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 sys.path.insert(0, str(RECIPES))
 
 from pipeline import run_pipeline  # noqa: E402
+
+from torchrl_ebm.errors import OGBenchInputError  # noqa: E402
 
 
 def test_smoke_pipeline(tmp_path):
@@ -33,6 +36,12 @@ def test_smoke_pipeline(tmp_path):
         assert (run / "ebm" / "ebm_model.pt").stat().st_mtime_ns == mtime
         assert again["wall_seconds"]["hilp"] < 1.0 and again["wall_seconds"]["ebm"] < 1.0
         assert saved["size"] == "tiny" and saved["config"]["hilp"]["train"]["steps"] == 20
+        # a finished stage is not silently reused under another config
+        changed = compose("pipeline_smoke", overrides=[f"data_dir={tmp_path / 'data'}",
+                                                       f"cache_dir={tmp_path / 'cache'}", "size.batch_size=32"])
+        assert changed.size.batch_size == 32
+        with pytest.raises(OGBenchInputError, match="different config"):
+            run_pipeline(changed, run, progress=False)
 
 
 def test_pipeline_config_overrides_size_steps_and_sweep_layout():
@@ -47,11 +56,8 @@ def test_pipeline_config_overrides_size_steps_and_sweep_layout():
 
 
 def test_unavailable_device_is_a_clear_error():
-    import pytest
     import torch
     from common import resolve_device
-
-    from torchrl_ebm.errors import OGBenchInputError
 
     assert resolve_device("cpu") == torch.device("cpu")
     with pytest.raises(OGBenchInputError, match="not a torch device"):

@@ -7,6 +7,7 @@ task: null               # null: the checkpoint's task
 episodes_per_task: 50
 max_episode_steps: null  # null: the task's 1000
 seed: 0
+device: cpu              # cpu | cuda: where the policy runs (the simulation stays on the CPU)
 output: null             # null: eval_<policy>.json next to the checkpoint
 data:                    # dataset states for hilp_plan's candidate subgoals
   data_dir: null

@@ -29,3 +29,6 @@ figures:
 hydra:
   run:
     dir: outputs/pipeline_smoke/${task}/seed${seed}
+  sweep:
+    dir: outputs/pipeline_smoke
+    subdir: ${task}/seed${seed}

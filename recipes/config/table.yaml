@@ -4,7 +4,7 @@
 runs:
   - outputs/pipeline/**/results.json
 out: outputs/table
-size: null        # keep runs of this size only (cpu | paper | tiny); null: all, refused if they mix sizes
+only_size: null   # keep runs of this size only (cpu | paper | tiny); null: all, refused if they mix sizes
 
 hydra:
   run:

@@ -23,8 +23,9 @@ data:
     p_random: 0.0
     geometric: true
     discount: 0.99
-  relabel:                  # value-guided random goals (ValueGuidedRelabel; for stitch datasets, docs/ebm.md)
-    p_random: 0.0           # fraction of rows whose goal is a random dataset state, target = value-guided subgoal
+  relabel:                  # value-guided random goals (ValueGuidedRelabel, docs/ebm.md)
+    p_random: 0.5           # fraction of rows whose goal is a random dataset state, target = value-guided subgoal
+                            # (0: the paper's same-trajectory goals only; 0.5 won on navigate and stitch, docs/results.md)
     radius: null            # latent radius of those targets; null: the radius_quantile of the k-step pairs' lengths
     radius_quantile: 0.9
     candidates: 10000       # dataset states searched for subgoals

@@ -104,14 +104,15 @@ class ValueGuidedRelabel(TensorDictModuleBase):
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         z = td.get(self.latent_key)
         batch = z.shape[0]
-        mask = torch.rand(batch, generator=self.generator, device=z.device) < self.p_random
+        gen_device = self.generator.device if self.generator is not None else z.device
+        mask = (torch.rand(batch, generator=self.generator, device=gen_device) < self.p_random).to(z.device)
         td.set("relabelled", mask)
         rows = mask.nonzero().squeeze(-1)
         if rows.numel() == 0:
             return td
         z_start = z[rows]
         goals = self.candidates[torch.randint(self.candidates.shape[0], (rows.numel(),), generator=self.generator,
-                                              device=z.device)]
+                                              device=gen_device).to(self.candidates.device)]
         targets = value_guided_subgoal(z_start, goals, self.candidates, radius=self.radius, num_knns=self.num_knns,
                                        max_recursions=self.max_recursions)
         goal_latent, target_latent = td.get(self.goal_key).clone(), td.get(self.target_key).clone()

@@ -39,6 +39,7 @@ class OGBenchVectorEnv(EnvBase):
     Keyword Args:
         seed: row ``w`` is seeded ``seed + w``.
         max_episode_steps: time limit (default: the task's 1000).
+        device: device of the output tensordicts (actions are brought back to the CPU to step).
 
     Examples:
         >>> env = OGBenchVectorEnv("pointmaze-medium-navigate", [1, 2, 3], seed=0)
