@@ -78,7 +78,7 @@ def bench_hilp(size: DictConfig, cfg: DictConfig) -> dict:
     m = make_hilp_modules(model_cfg, 2, 2)
     hl, sl = HilbertRepresentationLoss(m["encoder"]), SkillPolicyLoss(m["actor"], m["critic"], m["value"], m["encoder"])
     ups = [SoftUpdate(hl, tau=0.005), SoftUpdate(sl, tau=0.005)]
-    opt = torch.optim.Adam(list(hl.parameters()) + list(sl.parameters()), lr=3e-4)
+    opt = torch.optim.Adam(list(hl.parameters()) + list(sl.parameters()), lr=3e-4, fused=True)
     batch = _hilp_batch(int(size.batch_size))
 
     def step():
@@ -113,7 +113,7 @@ def bench_seed_stack(size: DictConfig, cfg: DictConfig) -> dict:
     batch = TensorDict({k: torch.stack([v] * n) for k, v in _hilp_batch(b).items(True, True)}, [n, b])
     batch["skill"] = sample_unit_skills(n * b, 32).view(n, b, 32)
     stack = SeedStack([_hilp_box(size, s) for s in range(n)], _hilp_losses)
-    opt = torch.optim.Adam(stack.parameters(), lr=3e-4)
+    opt = torch.optim.Adam(stack.parameters(), lr=3e-4, fused=True)
 
     def stacked_step():
         opt.zero_grad()
@@ -122,7 +122,7 @@ def bench_seed_stack(size: DictConfig, cfg: DictConfig) -> dict:
         opt.step()
 
     boxes = [_hilp_box(size, s) for s in range(n)]
-    opts = [torch.optim.Adam(bx.parameters(), lr=3e-4) for bx in boxes]
+    opts = [torch.optim.Adam(bx.parameters(), lr=3e-4, fused=True) for bx in boxes]
     ups = [[SoftUpdate(bx["hilbert"], tau=0.005), SoftUpdate(bx["skill"], tau=0.005)] for bx in boxes]
 
     def separate_steps():
@@ -142,7 +142,7 @@ def bench_seed_stack(size: DictConfig, cfg: DictConfig) -> dict:
 def bench_ebm(size: DictConfig, cfg: DictConfig) -> dict:
     energy = TransitionEnergy(32, num_cells=tuple(size.energy_hidden))
     loss = EnergyShapingLoss(energy, min_steps=3, max_steps=3)
-    opt = torch.optim.Adam(loss.parameters(), lr=3e-4)
+    opt = torch.optim.Adam(loss.parameters(), lr=3e-4, fused=True)
     b = int(size.batch_size)
     batch = TensorDict(latent=torch.randn(b, 32), target_latent=torch.randn(b, 32), goal_latent=torch.randn(b, 32),
                        batch_size=[b])

@@ -151,7 +151,7 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
     optimizer = torch.optim.Adam([
         {"params": list(energy.parameters()), "lr": cfg.optim.lr},
         {"params": [loss.log_alpha], "lr": cfg.optim.alpha_lr},
-    ])
+    ], fused=bool(cfg.optim.fused))
 
     ckpt_path = run_dir / "checkpoints" / "last.pt"
     signature = resume_signature(cfg, keys=("hilp_checkpoint", "task", "seed", "data", "model", "loss", "optim"))

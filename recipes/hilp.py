@@ -103,7 +103,8 @@ def train_hilp(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) -
                                  max_weight=cfg.loss.awr_max_weight, discount=cfg.loss.skill_discount)
     updaters = [SoftUpdate(hilbert_loss, tau=cfg.loss.tau), SoftUpdate(skill_loss, tau=cfg.loss.tau)]
     # HILP: one Adam over all parameters, no schedule, no clipping.
-    optimizer = torch.optim.Adam(list(hilbert_loss.parameters()) + list(skill_loss.parameters()), lr=cfg.optim.lr)
+    optimizer = torch.optim.Adam(list(hilbert_loss.parameters()) + list(skill_loss.parameters()), lr=cfg.optim.lr,
+                                 fused=bool(cfg.optim.fused))
 
     ckpt_path = run_dir / "checkpoints" / "last.pt"
     step = 0

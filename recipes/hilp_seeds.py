@@ -60,7 +60,7 @@ def train_hilp_seeds(cfg: DictConfig, root: str | Path, *, progress: bool = True
         boxes.append(_hilp_box(cfg, task, device))
         streams.append(rng_state())
     stack = SeedStack(boxes, _losses)
-    optimizer = torch.optim.Adam(stack.parameters(), lr=cfg.optim.lr)  # elementwise: = one Adam per seed
+    optimizer = torch.optim.Adam(stack.parameters(), lr=cfg.optim.lr, fused=bool(cfg.optim.fused))  # elementwise
     skill_dim = int(cfg.model.latent_dim)
 
     ckpt_path = root / "checkpoints" / "last.pt"
