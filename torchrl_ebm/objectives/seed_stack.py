@@ -50,6 +50,12 @@ class SeedStack(nn.Module):
         if len(copies) < 1:
             raise ValueError("SeedStack needs at least one copy")
         self.num_seeds = len(copies)
+        for copy in copies:  # the targets are updated by soft_update (torchrl would warn otherwise)
+            for module in copy.modules():
+                associated = getattr(module, "_has_update_associated", None)
+                if isinstance(associated, dict):
+                    for key in associated:
+                        associated[key] = True
         per_copy = [TensorDict.from_module(c) for c in copies]
         keys = list(per_copy[0].keys(True, True))
         for s, td in enumerate(per_copy[1:], 1):
