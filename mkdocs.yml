@@ -28,12 +28,6 @@ plugins:
             merge_init_into_class: true
             separate_signature: true
             show_signature_annotations: true
-            # Several docstrings document two or more parameters on one line ("min_steps, max_steps: ...")
-            # or parameters that arrive through **kwargs; griffe cannot match those names to the
-            # signature. They render as one row; these two switches keep them from failing --strict.
-            docstring_options:
-              warn_unknown_params: false
-              warn_missing_types: false
 
 markdown_extensions:
   - admonition

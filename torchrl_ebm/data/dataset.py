@@ -44,8 +44,11 @@ class OGBenchExperienceReplay(BaseDatasetExperienceReplay):
             ``"force"`` also rebuilds the cache.
         generate_if_missing: collect missing files locally with
             :func:`~torchrl_ebm.data.generation.generate_dataset` instead.
-        sampler, writer, transform, prefetch, pin_memory: as for
-            :class:`~torchrl.data.TensorDictReplayBuffer` (writer defaults to immutable).
+        sampler: as for :class:`~torchrl.data.TensorDictReplayBuffer`.
+        writer: as for :class:`~torchrl.data.TensorDictReplayBuffer` (default: immutable).
+        transform (Transform | None): as for :class:`~torchrl.data.TensorDictReplayBuffer`.
+        prefetch: as for :class:`~torchrl.data.TensorDictReplayBuffer`.
+        pin_memory: as for :class:`~torchrl.data.TensorDictReplayBuffer`.
 
     Examples:
         >>> ds = OGBenchExperienceReplay("pointmaze-medium-navigate", batch_size=256)  # doctest: +SKIP

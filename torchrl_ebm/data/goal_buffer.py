@@ -36,13 +36,14 @@ class GoalConditionedReplayBuffer(TensorDictReplayBuffer):
     Goals are written before the buffer's transforms run, so transforms see them.
 
     Keyword Args:
-        storage: a storage holding TED transitions, trajectories in contiguous rows (e.g.
-            ``OGBenchExperienceReplay(...)._storage``).
         value_goals: :class:`GoalSampling` for ``goal`` (default: OGBench's value goals).
         actor_goals: :class:`GoalSampling` for ``actor_goal``, or ``None`` to skip it
             (default: OGBench's actor goals).
-        reward_at_goal, reward_elsewhere: reward values (defaults 0 and -1).
-        observation_key, goal_key, actor_goal_key: tensordict keys.
+        reward_at_goal: reward when the value goal is the sampled row (default 0).
+        reward_elsewhere: reward otherwise (default -1).
+        observation_key: tensordict key of the observation.
+        goal_key: tensordict key of the value goal.
+        actor_goal_key: tensordict key of the actor goal.
         end_key: the storage key that is True on each trajectory's last transition.
         target_offset: if set (k >= 1), also write ``target_observation`` = ``s_{t+k}`` of the
             same trajectory (the energy model's target) and ``target_index``.
@@ -50,8 +51,10 @@ class GoalConditionedReplayBuffer(TensorDictReplayBuffer):
             same trajectory.
         target_key: key of the target observation.
         generator: a :class:`torch.Generator` for the goal draws (default: the global RNG).
-        **kwargs: forwarded to :class:`~torchrl.data.TensorDictReplayBuffer` (``sampler``,
-            ``batch_size``, ``transform``, ``prefetch``, ...).
+        **kwargs (Any): forwarded to :class:`~torchrl.data.TensorDictReplayBuffer`: ``storage``
+            (a storage holding TED transitions, trajectories in contiguous rows, e.g.
+            ``OGBenchExperienceReplay(...)._storage``), ``sampler``, ``batch_size``,
+            ``transform``, ``prefetch``, ...
 
     Examples:
         >>> import torch

@@ -65,7 +65,8 @@ class ValueGuidedRelabel(TensorDictModuleBase):
     Keyword Args:
         p_random: fraction of rows relabelled (each row independently).
         radius: latent radius of the targets (e.g. the median latent distance of the k-step pairs).
-        num_knns, max_recursions: of :func:`value_guided_subgoal`.
+        num_knns: as for :func:`value_guided_subgoal`.
+        max_recursions: as for :func:`value_guided_subgoal`.
         generator: optional ``torch.Generator`` for the row mask and the random goals.
 
     Reads ``latent``, ``goal_latent``, ``target_latent``; writes ``goal_latent``, ``target_latent``

@@ -125,7 +125,8 @@ def make_ogbench_env(
 
     Keyword Args:
         task_id: evaluation task 1..5 (ignored when ``init_ij``/``goal_ij`` are given).
-        init_ij, goal_ij: a custom start and goal cell instead.
+        init_ij: a custom start cell instead.
+        goal_ij: a custom goal cell instead.
         max_episode_steps: episode length (default: the task's 1000).
         seed: seeds the env (start/goal noise included).
         device: device of the output tensordicts.

@@ -31,7 +31,8 @@ def basin_statistics(
 
     Args:
         energy: ``(z, z') -> [B]``.
-        z_t, z_goal: ``[B, d]``.
+        z_t: ``[B, d]`` current latents.
+        z_goal: ``[B, d]`` goal latents.
 
     Returns:
         ``{"converged_fraction", "median_ratio", "mean_spread", "mean_initial_spread", "mean_step", ...}``.

@@ -30,7 +30,8 @@ def make_mlp(
     Xavier-uniform, biases zero (OGBench's ``variance_scaling(1, fan_avg, uniform)``).
 
     Args:
-        in_features, out_features: input and output sizes.
+        in_features: input size.
+        out_features: output size.
         num_cells: hidden widths, e.g. ``(512, 512, 512)``.
 
     Keyword Args:

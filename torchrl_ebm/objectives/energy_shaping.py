@@ -57,14 +57,18 @@ class EnergyShapingLoss(LossModule):
     Keyword Args:
         alpha_init: initial step size.
         step_size_spread: s >= 1 for the per-row step-size randomisation (1: off).
-        min_steps, max_steps: refinement steps per iteration, drawn uniformly.
+        min_steps: fewest refinement steps per iteration (drawn uniformly up to ``max_steps``).
+        max_steps: most refinement steps per iteration.
         langevin_noise: max Langevin noise std (0: off).
         init_noise: sigma_0 of the initial candidate around z_t.
         loss_on: ``"all"`` or ``"final"``.
         composed_in_training: refine on the composed energy (default) or on E(z_t, x).
         detach_between_steps: cut the graph between refinement steps.
-        replay_fraction, replay_capacity: the persistent candidate buffer (0: off).
-        contrastive_coef, energy_reg_coef: optional terms.
+        replay_fraction: rows added per batch from the persistent candidate buffer, as a
+            fraction of ``B`` (0: off).
+        replay_capacity: size of the persistent candidate buffer (0: off).
+        contrastive_coef: weight of the optional contrastive term (0: off).
+        energy_reg_coef: weight of the optional energy regulariser (0: off).
 
     Reads ``latent``, ``target_latent``, ``goal_latent`` (rename with :meth:`set_keys`). Returns
     ``loss_refine`` (+ ``loss_contrastive``, ``loss_energy_reg`` when on) and ``ebm/*`` diagnostics.

@@ -59,7 +59,11 @@ class EnergyPlanner(TensorDictModule):
     Keyword Args:
         steps: refinement steps per decision (recipes default to 1, the best in our sweep).
         step_size: alpha (use the loss's learned ``alpha``).
-        observation_key, goal_key, latent_key, subgoal_key, skill_key: tensordict keys.
+        observation_key: tensordict key of the observation.
+        goal_key: tensordict key of the goal.
+        latent_key: tensordict key of the written latent.
+        subgoal_key: tensordict key of the written subgoal latent.
+        skill_key: tensordict key of the written skill.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -98,7 +102,8 @@ class EnergyPlanner(TensorDictModule):
         """The latent plan ``z_{j+1} = z_j + beta * u_j``, u_j the planner's direction at z_j.
 
         Args:
-            z_start, z_goal: ``[*B, d]``.
+            z_start: ``[*B, d]`` start latents.
+            z_goal: ``[*B, d]`` goal latents.
             n: number of waypoints after the start.
             beta: latent step length (about the mean one-step latent move).
 

@@ -39,7 +39,8 @@ def plot_energy_landscape(energy, encoder, observations: torch.Tensor, current: 
 
     Args:
         observations: ``[N, ob]`` dataset observations (xy first).
-        current, goal: ``[ob]`` observations.
+        current: ``[ob]`` current observation.
+        goal: ``[ob]`` goal observation.
     """
     z = encoder.encode(observations)
     z_t = encoder.encode(current[None]).expand_as(z)

@@ -138,7 +138,9 @@ def generate_dataset(
 
     Keyword Args:
         seed: base seed; episode ``i`` uses ``SeedSequence([seed, i])``.
-        num_episodes, episode_length, noise: override the task's OGBench values.
+        num_episodes: overrides the task's OGBench value.
+        episode_length: overrides the task's OGBench value.
+        noise: overrides the task's OGBench value.
         workers: collection processes (default: all CPU cores, at most 8; one for small datasets).
         expert: the direction-following policy (required for antmaze).
         overwrite: regenerate even if both files exist.
