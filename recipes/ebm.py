@@ -53,6 +53,14 @@ def latent_encoder(encoder) -> TensorDictSequential:
     )
 
 
+def k_step_radius(cfg: DictConfig, encoder, encode, train_rb) -> float:
+    """The ``data.relabel.radius_quantile`` quantile of the k-step (latent -> target) pairs' latent lengths."""
+    with torch.no_grad():  # a high quantile: stitch data hover at their goal half the time
+        pairs = torch.cat([encode(train_rb.sample().to(module_device(encoder))) for _ in range(8)])
+        lengths = (pairs["target_latent"] - pairs["latent"]).norm(dim=-1)
+    return float(lengths.quantile(float(cfg.data.relabel.radius_quantile)))
+
+
 def make_relabel(cfg: DictConfig, task: str, encoder, encode, train_rb) -> ValueGuidedRelabel | None:
     """``data.relabel``: value-guided random-goal targets (None when ``p_random`` is 0)."""
     rc = cfg.data.relabel
@@ -62,44 +70,62 @@ def make_relabel(cfg: DictConfig, task: str, encoder, encode, train_rb) -> Value
     with torch.no_grad():
         idx = torch.randint(len(ds), (int(rc.candidates),))
         candidates = encoder.encode(ds[idx]["observation"].to(module_device(encoder)))
-        radius = rc.radius
-        if radius is None:  # a high quantile of the k-step pairs' latent lengths (stitch data hover half the time)
-            pairs = torch.cat([encode(train_rb.sample().to(module_device(encoder))) for _ in range(8)])
-            radius = float((pairs["target_latent"] - pairs["latent"]).norm(dim=-1).quantile(float(rc.radius_quantile)))
+    radius = rc.radius if rc.radius is not None else k_step_radius(cfg, encoder, encode, train_rb)
     return ValueGuidedRelabel(candidates, p_random=float(rc.p_random), radius=float(radius), num_knns=int(rc.knns),
                               max_recursions=int(rc.max_recursions))
 
 
-def save_ebm_model(path: Path, energy, loss: EnergyShapingLoss, cfg: DictConfig, task: str, step: int) -> None:
+def save_ebm_model(path: Path, energy, loss: EnergyShapingLoss, cfg: DictConfig, task: str, step: int,
+                   target_radius: float | None = None) -> None:
     save_checkpoint(path, {
         "task": task, "step": step, "hilp_checkpoint": str(Path(cfg.hilp_checkpoint).resolve()),
         "latent_dim": energy.latent_dim, "energy_hidden": list(cfg.model.energy_hidden),
         "energy": energy.state_dict(), "alpha": float(loss.alpha.detach()),
-        "target_offset": int(cfg.data.target_offset),
+        "target_offset": int(cfg.data.target_offset), "target_radius": target_radius,
     })
 
 
 def load_ebm_model(path: str | Path) -> dict:
-    """``{"energy", "alpha", "task", "step", "hilp_checkpoint", "target_offset"}``."""
+    """``{"energy", "alpha", "task", "step", "hilp_checkpoint", "target_offset", "target_radius"}``.
+
+    ``target_radius``: the latent length of the k-step targets (None in files written before it was saved).
+    """
     blob = load_checkpoint(path)
     energy = TransitionEnergy(blob["latent_dim"], num_cells=tuple(blob["energy_hidden"]))
     energy.load_state_dict(blob["energy"])
     energy.eval()
-    return {**{k: blob[k] for k in ("alpha", "task", "step", "hilp_checkpoint", "target_offset")}, "energy": energy}
+    return {**{k: blob[k] for k in ("alpha", "task", "step", "hilp_checkpoint", "target_offset")}, "energy": energy,
+            "target_radius": blob.get("target_radius")}
 
 
-def make_ebm_policy(hilp: dict, energy, *, steps: int, step_size: float) -> RefinementActor:
-    return RefinementActor(EnergyPlanner(hilp["encoder"], energy, steps=steps, step_size=step_size), hilp["actor"])
+def resolve_goal_radius(setting, target_radius: float | None) -> float | None:
+    """``planner.goal_radius``: ``"auto"`` = the k-step target radius (None if unknown), null = off, or a number."""
+    if setting is None:
+        return None
+    if setting == "auto":
+        return target_radius
+    try:
+        return float(setting)
+    except (TypeError, ValueError) as err:
+        raise OGBenchInputError(f"goal_radius must be 'auto', null or a number, got {setting!r}") from err
 
 
-def evaluate_ebm(hilp: dict, energy, alpha: float, cfg: DictConfig, task: str, *, progress: bool = True) -> dict:
+def make_ebm_policy(hilp: dict, energy, *, steps: int, step_size: float, goal_radius: float | None = None
+                    ) -> RefinementActor:
+    planner = EnergyPlanner(hilp["encoder"], energy, steps=steps, step_size=step_size, goal_radius=goal_radius)
+    return RefinementActor(planner, hilp["actor"])
+
+
+def evaluate_ebm(hilp: dict, energy, alpha: float, cfg: DictConfig, task: str, *, progress: bool = True,
+                 target_radius: float | None = None) -> dict:
     step_size = float(cfg.planner.step_size) if cfg.planner.step_size is not None else alpha
+    goal_radius = resolve_goal_radius(cfg.planner.goal_radius, target_radius)
     kw = dict(episodes_per_task=cfg.eval.episodes_per_task, seed=cfg.seed, max_episode_steps=cfg.eval.max_episode_steps,
               progress=progress)
     with torch.random.fork_rng():
-        out = {"ebm": evaluate_goal_policy(make_ebm_policy(hilp, energy, steps=cfg.planner.steps, step_size=step_size),
-                                           task, **kw),
-               "planner": {"steps": int(cfg.planner.steps), "step_size": step_size}}
+        policy = make_ebm_policy(hilp, energy, steps=cfg.planner.steps, step_size=step_size, goal_radius=goal_radius)
+        out = {"ebm": evaluate_goal_policy(policy, task, **kw),
+               "planner": {"steps": int(cfg.planner.steps), "step_size": step_size, "goal_radius": goal_radius}}
         if cfg.eval.compare_hilp:
             out["hilp"] = evaluate_goal_policy(make_hilp_policy(hilp["encoder"], hilp["actor"]), task, **kw)
     return out
@@ -135,6 +161,11 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
     train_rb, val_rb = make_ebm_buffers(cfg, task)
 
     relabel = make_relabel(cfg, task, encoder, encode, train_rb)
+    if relabel is not None:
+        target_radius = relabel.radius
+    else:
+        with torch.random.fork_rng():
+            target_radius = k_step_radius(cfg, encoder, encode, train_rb)
     plain_encode = encode  # the data's own goals and targets (basin statistics)
     if relabel is not None:  # training and validation batches
         encode = TensorDictSequential(encode, relabel)
@@ -210,8 +241,9 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
     if stopped:
         return {"stopped_at": step}
 
-    save_ebm_model(run_dir / MODEL_FILE, energy, loss, cfg, task, step)
-    final = evaluate_ebm(hilp, energy, float(loss.alpha.detach()), cfg, task, progress=progress)
+    save_ebm_model(run_dir / MODEL_FILE, energy, loss, cfg, task, step, target_radius=target_radius)
+    final = evaluate_ebm(hilp, energy, float(loss.alpha.detach()), cfg, task, progress=progress,
+                         target_radius=target_radius)
     final["basin"] = basin_report(energy, plain_encode, val_rb, float(loss.alpha.detach()), cfg)
     for method in ("ebm", "hilp"):
         if method in final:

@@ -12,7 +12,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from common import resolve_device
-from ebm import load_ebm_model, make_ebm_policy
+from ebm import load_ebm_model, make_ebm_policy, resolve_goal_radius
 from hilp import load_hilp_model
 from torchrl_ebm.checkpoint import atomic_write_text
 from torchrl_ebm.data import OGBenchExperienceReplay
@@ -34,7 +34,9 @@ def build_policy(cfg: DictConfig, model: dict, task: str):
         ebm = load_ebm_model(cfg.ebm_checkpoint)
         step_size = ebm["alpha"] if cfg.energy_planner.step_size is None else float(cfg.energy_planner.step_size)
         energy = ebm["energy"].to(module_device(model["encoder"]))
-        return make_ebm_policy(model, energy, steps=cfg.energy_planner.steps, step_size=step_size)
+        goal_radius = resolve_goal_radius(cfg.energy_planner.goal_radius, ebm["target_radius"])
+        return make_ebm_policy(model, energy, steps=cfg.energy_planner.steps, step_size=step_size,
+                               goal_radius=goal_radius)
     if cfg.policy == "hilp_plan":
         ds = OGBenchExperienceReplay(task, data_dir=cfg.data.data_dir, root=cfg.data.cache_dir)
         idx = torch.randint(len(ds), (int(cfg.planning.states),))

@@ -87,4 +87,16 @@ def test_value_guided_relabelling_runs_and_is_recorded(hilp_checkpoint, data_dir
                    "data.relabel.candidates=500", "eval.compare_hilp=false", "eval.basin_steps=[3]")
     results = train_ebm(cfg, tmp_path / "run", progress=False)
     assert results["relabel"]["p_random"] == 0.5 and results["relabel"]["radius"] > 0
+    # the planner's final approach uses the k-step radius, saved with the model
+    assert results["final"]["planner"]["goal_radius"] == pytest.approx(results["relabel"]["radius"])
+    assert load_ebm_model(tmp_path / "run" / "ebm_model.pt")["target_radius"] == pytest.approx(results["relabel"]["radius"])
     assert results["steps"] == 10
+
+
+def test_goal_radius_setting():
+    from ebm import resolve_goal_radius
+
+    assert resolve_goal_radius("auto", 12.5) == 12.5 and resolve_goal_radius("auto", None) is None
+    assert resolve_goal_radius(None, 12.5) is None and resolve_goal_radius(3, 12.5) == 3.0
+    with pytest.raises(OGBenchInputError, match="goal_radius"):
+        resolve_goal_radius("near", 1.0)

@@ -1,3 +1,4 @@
+import pytest
 import torch
 from tensordict import TensorDict
 from torch import nn
@@ -83,3 +84,27 @@ def test_batched_transform_and_policy_rollout():
         assert tenv.reset()["skill"].shape == (3, 8)
     finally:
         env.close()
+
+
+def test_goal_radius_makes_a_near_goal_its_own_subgoal():
+    from tensordict import TensorDict
+
+    from torchrl_ebm.modules import HilbertEncoder, TransitionEnergy
+    from torchrl_ebm.planning import EnergyPlanner, unit_direction
+
+    torch.manual_seed(0)
+    enc, energy = HilbertEncoder(2, latent_dim=4, num_cells=(8,)), TransitionEnergy(4, num_cells=(8,)).eval()
+    td = TensorDict(observation=torch.randn(6, 2), goal=torch.randn(6, 2), batch_size=[6])
+    with torch.no_grad():
+        z, zg = enc.encode(td["observation"]), enc.encode(td["goal"])
+        dist = (zg - z).norm(dim=-1)
+        radius = float(dist.median())
+        plain = EnergyPlanner(enc, energy, steps=1)(td.clone())
+        near = EnergyPlanner(enc, energy, steps=1, goal_radius=radius)(td.clone())
+    inside = dist <= radius
+    assert inside.any() and (~inside).any()
+    torch.testing.assert_close(near["subgoal_latent"][inside], zg[inside])
+    torch.testing.assert_close(near["skill"][inside], unit_direction(z, zg)[inside])
+    torch.testing.assert_close(near["subgoal_latent"][~inside], plain["subgoal_latent"][~inside])
+    with pytest.raises(ValueError, match="goal_radius"):
+        EnergyPlanner(enc, energy, goal_radius=-1.0)

@@ -15,6 +15,7 @@ data:                    # dataset states for hilp_plan's candidate subgoals
 energy_planner:          # policy=ebm
   steps: 1
   step_size: null        # null: the learned alpha
+  goal_radius: auto      # auto: the checkpoint's k-step target radius (off for files without one); null: off
 planning:
   states: 50000
   knns: 50

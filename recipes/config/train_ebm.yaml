@@ -68,6 +68,8 @@ train:
 planner:
   steps: 1                  # refinement steps per decision at test time (best of {1, 3, 10}, docs/results.md)
   step_size: null           # null: the learned alpha
+  goal_radius: auto         # a goal this near (latent distance) is its own subgoal; auto: the k-step target
+                            # radius (the training targets are capped at a nearer goal); null: off
 
 eval:
   episodes_per_task: 20

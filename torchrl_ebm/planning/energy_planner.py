@@ -20,17 +20,23 @@ class LatentPlanner(nn.Module):
 
     ``z_t = phi(s)``, ``z_g = phi(goal)`` (encoder member 0); ``subgoal_latent`` is the result of
     ``steps`` refinement steps of size ``step_size`` from ``z_t`` on ``E(z_t, x) + E(x, z_g)``
-    (no noise, no graph kept); ``skill = (x - z_t) / ||x - z_t||``.
+    (no noise, no graph kept); ``skill = (x - z_t) / ||x - z_t||``. With ``goal_radius``, a goal
+    within that latent distance of ``z_t`` is used as the subgoal itself (as the training targets
+    are capped at a goal nearer than k steps).
     """
 
-    def __init__(self, encoder: HilbertEncoder, energy: nn.Module, *, steps: int = 3, step_size: float = 1.0):
+    def __init__(self, encoder: HilbertEncoder, energy: nn.Module, *, steps: int = 3, step_size: float = 1.0,
+                 goal_radius: float | None = None):
         super().__init__()
         if steps < 1:
             raise ValueError(f"planner steps must be >= 1, got {steps}")
+        if goal_radius is not None and goal_radius < 0:
+            raise ValueError(f"goal_radius must be >= 0 or None, got {goal_radius}")
         self.encoder = encoder
         self.energy = energy
         self.steps = int(steps)
         self.step_size = float(step_size)
+        self.goal_radius = goal_radius
 
     def subgoal(self, z_t: torch.Tensor, z_g: torch.Tensor, steps: int | None = None) -> torch.Tensor:
         """Refined minimiser of the composed energy, ``[*B, d]`` (any batch shape)."""
@@ -45,6 +51,9 @@ class LatentPlanner(nn.Module):
         with torch.no_grad():  # one encoder call for both
             z_t, z_g = self.encoder.encode(torch.stack([observation, goal])).unbind(0)
         x = self.subgoal(z_t, z_g)
+        if self.goal_radius is not None:  # final approach: a goal this near is its own subgoal
+            near = (z_g - z_t).norm(dim=-1, keepdim=True) <= self.goal_radius
+            x = torch.where(near, z_g, x)
         return z_t, x, unit_direction(z_t, x)
 
 
@@ -59,6 +68,8 @@ class EnergyPlanner(TensorDictModule):
     Keyword Args:
         steps: refinement steps per decision (recipes default to 1, the best in our sweep).
         step_size: alpha (use the loss's learned ``alpha``).
+        goal_radius: a goal within this latent distance of ``latent`` is used as the subgoal itself
+            (None: off; the recipes use the k-step target radius).
         observation_key: tensordict key of the observation.
         goal_key: tensordict key of the goal.
         latent_key: tensordict key of the written latent.
@@ -81,6 +92,7 @@ class EnergyPlanner(TensorDictModule):
         *,
         steps: int = 3,
         step_size: float = 1.0,
+        goal_radius: float | None = None,
         observation_key: NestedKey = "observation",
         goal_key: NestedKey = "goal",
         latent_key: NestedKey = "latent",
@@ -88,7 +100,7 @@ class EnergyPlanner(TensorDictModule):
         skill_key: NestedKey = "skill",
     ):
         super().__init__(
-            LatentPlanner(encoder, energy, steps=steps, step_size=step_size),
+            LatentPlanner(encoder, energy, steps=steps, step_size=step_size, goal_radius=goal_radius),
             in_keys=[observation_key, goal_key],
             out_keys=[latent_key, subgoal_key, skill_key],
         )
