@@ -28,6 +28,8 @@ def resolve_device(name: str) -> torch.device:
         raise OGBenchInputError(f"device={name!r} is not a torch device (cpu, cuda, cuda:1, ...)") from err
     if device.type == "cuda" and not torch.cuda.is_available():
         raise OGBenchInputError(f"device={name!r} was asked for but CUDA is not available on this machine")
+    if device.type == "cuda" and device.index is not None and device.index >= torch.cuda.device_count():
+        raise OGBenchInputError(f"device={name!r}: this machine has {torch.cuda.device_count()} CUDA device(s)")
     return device
 
 

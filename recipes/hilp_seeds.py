@@ -81,7 +81,8 @@ def train_hilp_seeds(cfg: DictConfig, root: str | Path, *, progress: bool = True
         for i in range(len(seeds)):
             set_rng_state(streams[i])
             batch = train_rb.sample()
-            batch.set("skill", sample_unit_skills(batch.shape[0], skill_dim))  # as SkillPolicyLoss would draw
+            # as SkillPolicyLoss would draw them: on the training device's generator
+            batch.set("skill", sample_unit_skills(batch.shape[0], skill_dim, device=device).to(batch.device))
             streams[i] = rng_state()
             parts.append(batch)
         return torch.stack(parts).to(device, non_blocking=True)
@@ -113,6 +114,7 @@ def train_hilp_seeds(cfg: DictConfig, root: str | Path, *, progress: bool = True
     out = {}
     for i, s in enumerate(seeds):
         box = stack.load_into(i, _hilp_box(cfg, task, device))
+        set_rng_state(streams[i])  # evaluate from this seed's stream, as its own train_hilp run would
         seed_cfg = OmegaConf.merge(cfg, {"seed": s})
         run = seed_dir(root, s)
         modules = {"encoder": box["encoder"], "actor": box["actor"]}

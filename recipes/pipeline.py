@@ -132,6 +132,10 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True)
     base = [f"train.steps={cfg.size.pipeline_hilp_steps}", "eval.interval=0"]
     hilp_cfg = _stage_config("train_hilp", _common(cfg) + base + list(cfg.hilp_overrides))
     if not (hilp_dir / HILP_FILE).exists() or not (hilp_dir / "results.json").exists():
+        if (run_dir / "ebm" / "results.json").exists():
+            raise OGBenchInputError(
+                f"{run_dir / 'ebm'} holds an energy model trained on a previous HILP model, which is missing or "
+                f"unfinished in {hilp_dir}; delete {run_dir / 'ebm'} too, or use another run folder")
         train_hilp(hilp_cfg, hilp_dir, progress=progress)
     else:
         _check_finished_stage(hilp_dir, hilp_cfg)

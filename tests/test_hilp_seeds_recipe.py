@@ -40,6 +40,10 @@ def test_each_seed_equals_its_separate_run(small_navigate, data_dir, tmp_path):
                 torch.testing.assert_close(a[k], b[k], rtol=1e-4, atol=1e-5, msg=f"seed {s} {part} {k}")
         saved = json.loads((tmp_path / "stack" / f"seed{s}" / "results.json").read_text())
         assert saved["seed"] == s and saved["trained_with"]["seed_stack"] == [0, 3]
+        # evaluated from the seed's own RNG stream: the same states as its separate run
+        alone = json.loads((tmp_path / f"single{s}" / "results.json").read_text())
+        assert saved["final"]["latent_maze_correlation"]["spearman"] == pytest.approx(
+            alone["final"]["latent_maze_correlation"]["spearman"], abs=1e-3)
     # the two seeds really differ
     w0 = load_hilp_model(tmp_path / "stack" / "seed0" / "hilp_model.pt")["encoder"].state_dict()
     w3 = load_hilp_model(tmp_path / "stack" / "seed3" / "hilp_model.pt")["encoder"].state_dict()

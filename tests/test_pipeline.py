@@ -42,6 +42,10 @@ def test_smoke_pipeline(tmp_path):
         assert changed.size.batch_size == 32
         with pytest.raises(OGBenchInputError, match="different config"):
             run_pipeline(changed, run, progress=False)
+        # an energy model is never reused on top of a retrained HILP model
+        (run / "hilp" / "hilp_model.pt").unlink()
+        with pytest.raises(OGBenchInputError, match="previous HILP model"):
+            run_pipeline(cfg, run, progress=False)
 
 
 def test_pipeline_config_overrides_size_steps_and_sweep_layout():

@@ -101,6 +101,11 @@ class SeedStack(nn.Module):
             self._build()  # .to() replaced the stacked tensors
         return out
 
+    def load_state_dict(self, state_dict, strict: bool = True, assign: bool = False):
+        out = super().load_state_dict(state_dict, strict=strict, assign=assign)
+        self._build()  # with assign=True the stacked tensors are new objects
+        return out
+
     def forward(self, batch: TensorDictBase) -> TensorDictBase:
         def one_seed(params, data):
             with params.to_module(self.template):
