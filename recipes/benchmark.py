@@ -16,6 +16,7 @@ from torch.utils.flop_counter import flop_registry
 from torchrl.objectives import SoftUpdate
 
 from hilp import make_hilp_modules
+from hilp_seeds import hilp_losses
 from torchrl_ebm.checkpoint import atomic_write_text
 from torchrl_ebm.evaluation import evaluate_goal_policy
 from torchrl_ebm.modules import HilbertEncoder, make_skill_actor, TransitionEnergy
@@ -102,17 +103,12 @@ def _hilp_box(size: DictConfig, seed: int) -> torch.nn.ModuleDict:
                                     encoder=m["encoder"]))
 
 
-def _hilp_losses(box, batch: TensorDict) -> TensorDict:
-    out = box["hilbert"](batch).update(box["skill"](batch))
-    return out.select(*[k for k in out.keys() if k.startswith("loss_")])
-
-
 def bench_seed_stack(size: DictConfig, cfg: DictConfig) -> dict:
     """S seeds of the HILP update: one :class:`SeedStack` (vmapped) step vs S separate steps."""
     n, b = int(cfg.seed_stack_seeds), int(size.batch_size)
     batch = TensorDict({k: torch.stack([v] * n) for k, v in _hilp_batch(b).items(True, True)}, [n, b])
     batch["skill"] = sample_unit_skills(n * b, 32).view(n, b, 32)
-    stack = SeedStack([_hilp_box(size, s) for s in range(n)], _hilp_losses)
+    stack = SeedStack([_hilp_box(size, s) for s in range(n)], hilp_losses)
     opt = torch.optim.Adam(stack.parameters(), lr=3e-4, fused=True)
 
     def stacked_step():
@@ -128,7 +124,7 @@ def bench_seed_stack(size: DictConfig, cfg: DictConfig) -> dict:
     def separate_steps():
         for s in range(n):
             opts[s].zero_grad()
-            sum(_hilp_losses(boxes[s], batch[s]).values()).backward()
+            sum(hilp_losses(boxes[s], batch[s]).values()).backward()
             for u in ups[s]:
                 u.step()
             opts[s].step()

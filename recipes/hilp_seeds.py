@@ -33,7 +33,8 @@ def _hilp_box(cfg: DictConfig, task, device) -> nn.ModuleDict:
     return nn.ModuleDict(dict(hilbert=hilbert, skill=skill, encoder=m["encoder"], actor=m["actor"]))
 
 
-def _losses(box: nn.ModuleDict, batch: TensorDict) -> TensorDict:
+def hilp_losses(box: nn.ModuleDict, batch: TensorDict) -> TensorDict:
+    """The HILP update's loss terms (``loss_*``) of a box with ``hilbert`` and ``skill`` losses."""
     out = box["hilbert"](batch).update(box["skill"](batch))
     return out.select(*[k for k in out.keys() if k.startswith("loss_")])
 
@@ -59,7 +60,7 @@ def train_hilp_seeds(cfg: DictConfig, root: str | Path, *, progress: bool = True
         dataset, train_rb, val_rb = make_goal_buffers(cfg, batch_size=cfg.train.batch_size)
         boxes.append(_hilp_box(cfg, task, device))
         streams.append(rng_state())
-    stack = SeedStack(boxes, _losses)
+    stack = SeedStack(boxes, hilp_losses)
     optimizer = torch.optim.Adam(stack.parameters(), lr=cfg.optim.lr, fused=bool(cfg.optim.fused))  # elementwise
     skill_dim = int(cfg.model.latent_dim)
 
