@@ -13,15 +13,14 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict
 from torch.utils._python_dispatch import TorchDispatchMode
 from torch.utils.flop_counter import flop_registry
-from torchrl.objectives import SoftUpdate
 
 from hilp import make_hilp_modules
 from hilp_seeds import hilp_losses
 from torchrl_ebm.checkpoint import atomic_write_text
 from torchrl_ebm.evaluation import evaluate_goal_policy
 from torchrl_ebm.modules import HilbertEncoder, make_skill_actor, TransitionEnergy
-from torchrl_ebm.objectives import EnergyShapingLoss, HilbertRepresentationLoss, sample_unit_skills, SeedStack, \
-    SkillPolicyLoss
+from torchrl_ebm.objectives import EnergyShapingLoss, ForeachSoftUpdate, HilbertRepresentationLoss, \
+    sample_unit_skills, SeedStack, SkillPolicyLoss
 from torchrl_ebm.planning import EnergyPlanner, RefinementActor
 
 CONFIG_DIR = Path(__file__).resolve().parent / "config"
@@ -78,7 +77,7 @@ def bench_hilp(size: DictConfig, cfg: DictConfig) -> dict:
                                   "critic_ensemble": 2, "layer_norm": True})
     m = make_hilp_modules(model_cfg, 2, 2)
     hl, sl = HilbertRepresentationLoss(m["encoder"]), SkillPolicyLoss(m["actor"], m["critic"], m["value"], m["encoder"])
-    ups = [SoftUpdate(hl, tau=0.005), SoftUpdate(sl, tau=0.005)]
+    ups = [ForeachSoftUpdate(hl, tau=0.005), ForeachSoftUpdate(sl, tau=0.005)]
     opt = torch.optim.Adam(list(hl.parameters()) + list(sl.parameters()), lr=3e-4, fused=True)
     batch = _hilp_batch(int(size.batch_size))
 
@@ -119,7 +118,7 @@ def bench_seed_stack(size: DictConfig, cfg: DictConfig) -> dict:
 
     boxes = [_hilp_box(size, s) for s in range(n)]
     opts = [torch.optim.Adam(bx.parameters(), lr=3e-4, fused=True) for bx in boxes]
-    ups = [[SoftUpdate(bx["hilbert"], tau=0.005), SoftUpdate(bx["skill"], tau=0.005)] for bx in boxes]
+    ups = [[ForeachSoftUpdate(bx["hilbert"], tau=0.005), ForeachSoftUpdate(bx["skill"], tau=0.005)] for bx in boxes]
 
     def separate_steps():
         for s in range(n):

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import torch
 from omegaconf import DictConfig, OmegaConf
-from torchrl.objectives import SoftUpdate
 
 from common import check_resume, log_metrics, make_goal_buffers, make_logger, MetricMeans, resolve_device, \
     resume_signature, \
@@ -16,7 +15,7 @@ from torchrl_ebm.devices import module_device
 from torchrl_ebm.checkpoint import atomic_write_text, load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from torchrl_ebm.evaluation import evaluate_goal_policy, latent_maze_distance_correlation
 from torchrl_ebm.modules import HilbertEncoder, make_skill_actor, make_skill_critic, make_skill_value
-from torchrl_ebm.objectives import HilbertRepresentationLoss, SkillPolicyLoss
+from torchrl_ebm.objectives import ForeachSoftUpdate, HilbertRepresentationLoss, SkillPolicyLoss
 from torchrl_ebm.planning import make_hilp_policy, MidpointPlanner
 from torchrl_ebm.tasks import get_task
 
@@ -101,7 +100,7 @@ def train_hilp(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) -
     skill_loss = SkillPolicyLoss(modules["actor"], modules["critic"], modules["value"], modules["encoder"],
                                  expectile=cfg.loss.skill_expectile, temperature=cfg.loss.awr_temperature,
                                  max_weight=cfg.loss.awr_max_weight, discount=cfg.loss.skill_discount)
-    updaters = [SoftUpdate(hilbert_loss, tau=cfg.loss.tau), SoftUpdate(skill_loss, tau=cfg.loss.tau)]
+    updaters = [ForeachSoftUpdate(hilbert_loss, tau=cfg.loss.tau), ForeachSoftUpdate(skill_loss, tau=cfg.loss.tau)]
     # HILP: one Adam over all parameters, no schedule, no clipping.
     optimizer = torch.optim.Adam(list(hilbert_loss.parameters()) + list(skill_loss.parameters()), lr=cfg.optim.lr,
                                  fused=bool(cfg.optim.fused))

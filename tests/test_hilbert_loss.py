@@ -75,10 +75,11 @@ def test_gradients_reach_online_encoder_only_and_input_untouched():
     assert (td == before).all()
     assert set(td.keys(True)) == set(before.keys(True))
     online = dict(loss.encoder_network_params.items(True, True))
-    # V depends on phi(s) - phi(g) only, so the output layer's bias never gets a gradient
-    last_layer = str(max(int(k[-2]) for k in online))
-    output_bias = [k for k in online if k[-1] == "bias" and k[-2] == last_layer]
-    assert len(output_bias) == 1
+    # V depends on phi(s) - phi(g) only, so neither the output layer's bias nor the shift of the
+    # LayerNorm feeding it (it only adds W c to that bias) gets a gradient
+    last_layer = max(int(k[-2]) for k in online)
+    output_bias = [k for k in online if k[-1] == "bias" and int(k[-2]) in (last_layer, last_layer - 1)]
+    assert len(output_bias) == 2
     for k, p in online.items():
         if k in output_bias:
             assert p.grad is None or p.grad.abs().max() < 1e-6

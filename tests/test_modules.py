@@ -1,10 +1,12 @@
 import math
 
+import pytest
+
 import torch
 from tensordict import TensorDict
 from torch import nn
 
-from torchrl_ebm.modules import HilbertEncoder, hilbert_value, make_mlp, make_skill_actor, make_skill_critic, \
+from torchrl_ebm.modules import ConcatInputs, HilbertEncoder, hilbert_value, make_mlp, make_skill_actor, make_skill_critic, \
     make_skill_value, StackedEnsemble
 
 
@@ -90,3 +92,53 @@ def test_member_inference_cache_follows_updates_swaps_and_copies():
         with torch.enable_grad(), other.to_module(enc):
             torch.testing.assert_close(swapped, enc.encode(x).detach(), rtol=0, atol=0)
         torch.testing.assert_close(enc.encode(x), moved, rtol=0, atol=0)
+
+
+def _perturbed(ens: StackedEnsemble) -> StackedEnsemble:
+    with torch.no_grad():  # non-trivial LayerNorm affines and biases
+        for v in ens.params.values(True, True):
+            v.add_(torch.randn_like(v) * 0.3)
+    return ens
+
+
+@pytest.mark.parametrize("rows", [3, 64])  # 64 rows >= 2 x width: LayerNorm affines folded into the next linear
+@pytest.mark.parametrize("factory, inputs", [
+    (lambda: make_mlp(3, 4, (16, 16)), [(3,)]),
+    (lambda: make_mlp(3, 1, (16,)), [(1,), (2,)]),  # torchrl MLP concatenates several inputs
+    (lambda: ConcatInputs(make_mlp(5, 2, (16, 16))), [(2,), (3,)]),
+    (lambda: make_mlp(3, 4, (16,), layer_norm=False, activation="relu", activate_last_layer=True), [(3,)]),
+    (lambda: nn.Sequential(nn.Linear(3, 16, bias=False), nn.LayerNorm(16, elementwise_affine=False), nn.Tanh(),
+                           nn.Linear(16, 2)), [(3,)]),
+    (lambda: nn.Sequential(nn.Linear(3, 16), nn.LayerNorm(16, bias=False), nn.Linear(16, 2, bias=False)), [(3,)]),
+])
+def test_batched_layers_equal_vmap_values_and_gradients(factory, inputs, rows):
+    torch.manual_seed(0)
+    fast = _perturbed(StackedEnsemble(factory, 3))
+    assert fast._program is not None  # these members run as batched matmuls
+    ref = StackedEnsemble(factory, 3, batched_layers=False)
+    ref.load_state_dict(fast.state_dict())
+    assert ref._program is None
+    xs = [torch.randn(2, rows, *shape) for shape in inputs]  # extra batch dims are kept
+    out_fast, out_ref = fast(*xs), ref(*xs)
+    assert out_fast.shape == out_ref.shape and out_fast.shape[:3] == (3, 2, rows)
+    torch.testing.assert_close(out_fast, out_ref, rtol=1e-5, atol=1e-5)
+    weights = torch.randn_like(out_ref)
+    (out_fast * weights).sum().backward()
+    (out_ref * weights).sum().backward()
+    for (key, a), b in zip(fast.named_parameters(), ref.parameters()):
+        torch.testing.assert_close(a.grad, b.grad, rtol=1e-4, atol=1e-5, msg=key)
+
+
+def test_batched_layers_fall_back_to_vmap_for_other_members():
+    class Scaled(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.lin = nn.Linear(3, 2)
+
+        def forward(self, x):
+            return 2 * self.lin(x)
+
+    for factory in (Scaled, lambda: nn.Sequential(nn.Linear(3, 4), nn.Dropout(0.0), nn.Linear(4, 2))):
+        ens = StackedEnsemble(factory, 2)
+        assert ens._program is None
+        assert ens(torch.randn(5, 3)).shape == (2, 5, 2)

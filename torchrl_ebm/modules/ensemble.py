@@ -1,14 +1,72 @@
-"""Ensembles as stacked parameters called under ``torch.vmap``."""
+"""Ensembles as stacked parameters: batched matmuls for plain MLPs, ``torch.vmap`` otherwise."""
 from __future__ import annotations
 
 import copy
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from tensordict import TensorDict
 from torch import nn
 
+from torchrl.modules import MLP
+
+from torchrl_ebm.modules.mlp import ConcatInputs
+
 __all__ = ["StackedEnsemble"]
+
+# stateless elementwise layers the batched path applies as they are
+_ELEMENTWISE = (nn.GELU, nn.ReLU, nn.Tanh, nn.ELU, nn.SiLU, nn.Identity)
+
+
+@dataclass(frozen=True)
+class _Layer:
+    kind: str  # "linear" | "layer_norm" | "elementwise"
+    weight: tuple[str, ...] | None = None  # nested keys into the stacked parameters
+    bias: tuple[str, ...] | None = None
+    module: nn.Module | None = None  # the elementwise layer / the LayerNorm (for its shape and eps)
+    # layer_norm only: out_features of the Linear right after it (its affine may be folded into it)
+    next_linear_out: int | None = None
+
+
+def _mark_foldable(layers: list[_Layer]) -> list[_Layer]:
+    out = []
+    for i, layer in enumerate(layers):
+        nxt = layers[i + 1] if i + 1 < len(layers) else None
+        if layer.kind == "layer_norm" and layer.weight is not None and nxt is not None and nxt.kind == "linear":
+            layer = _Layer("layer_norm", layer.weight, layer.bias, layer.module, next_linear_out=nxt.module.out_features)
+        out.append(layer)
+    return out
+
+
+def _batched_program(module: nn.Module, prefix: tuple[str, ...] = ()) -> tuple[bool, list[_Layer]] | None:
+    """``(concat_inputs, layers)`` when ``module`` is a chain of Linear / LayerNorm / elementwise layers
+    (``nn.Sequential`` / torchrl ``MLP`` nesting and a leading :class:`ConcatInputs` allowed), else ``None``."""
+    concat = type(module) is MLP  # torchrl's MLP concatenates several inputs
+    if type(module) is ConcatInputs:
+        concat, module, prefix = True, module.net, ("net",)
+    layers = []
+
+    def walk(m: nn.Module, keys: tuple[str, ...]) -> bool:
+        if m._forward_hooks or m._forward_pre_hooks:
+            return False
+        if type(m) in (nn.Sequential, MLP):  # with one input, MLP is a plain Sequential
+            return all(walk(child, keys + (name,)) for name, child in m.named_children())
+        if type(m) is nn.Linear:
+            layers.append(_Layer("linear", keys + ("weight",), keys + ("bias",) if m.bias is not None else None, m))
+            return True
+        if type(m) is nn.LayerNorm and len(m.normalized_shape) == 1:
+            affine = m.elementwise_affine
+            layers.append(_Layer("layer_norm", keys + ("weight",) if affine else None,
+                                 keys + ("bias",) if affine and m.bias is not None else None, m))
+            return True
+        if type(m) in _ELEMENTWISE:
+            layers.append(_Layer("elementwise", module=m))
+            return True
+        return False
+
+    return (concat, _mark_foldable(layers)) if walk(module, prefix) else None
 
 
 class StackedEnsemble(nn.Module):
@@ -19,6 +77,15 @@ class StackedEnsemble(nn.Module):
     size ``[size]``; ``forward`` maps a stateless copy of the module over it with
     ``torch.vmap``. Inputs are shared by all members.
 
+    When a member is a plain chain of ``nn.Linear``, ``nn.LayerNorm`` and elementwise activations
+    (``nn.Sequential`` / torchrl ``MLP``, optionally behind a :class:`ConcatInputs`), ``forward``
+    runs the stacked layers directly instead: one ``baddbmm`` (matmul + bias) per linear layer,
+    LayerNorm's affine as one ``addcmul`` or, for batches of at least twice the next layer's
+    width, folded into the linear layer after it (``W (g x + c) + b = (W diag g) x + (W c + b)``,
+    parameter-sized work instead of a pass over the activations): the same function as the
+    vmapped module (equal up to float rounding) in fewer kernels.
+    Any other member falls back to ``torch.vmap``.
+
     Args:
         factory: builds one member (``nn.Module``).
         size: number of members.
@@ -26,6 +93,8 @@ class StackedEnsemble(nn.Module):
     Keyword Args:
         use_vmap: ``False`` runs a Python loop over members instead (same result; for modules
             that vmap cannot batch).
+        batched_layers: ``False`` always vmaps the module (the reference the batched path is
+            tested against).
 
     Shapes:
         ``forward(*inputs)``: inputs ``[*B, in_i]`` -> ``[size, *B, out]``.
@@ -36,7 +105,8 @@ class StackedEnsemble(nn.Module):
         torch.Size([4, 5, 2])
     """
 
-    def __init__(self, factory: Callable[[], nn.Module], size: int, *, use_vmap: bool = True):
+    def __init__(self, factory: Callable[[], nn.Module], size: int, *, use_vmap: bool = True,
+                 batched_layers: bool = True):
         super().__init__()
         if size < 1:
             raise ValueError(f"ensemble size must be >= 1, got {size}")
@@ -49,12 +119,53 @@ class StackedEnsemble(nn.Module):
         object.__setattr__(self, "_skeleton", members[0].to("meta"))
         self._inference_members: dict[int, tuple[int, nn.Module]] = {}
         self._first_key = next(iter(self.params.keys(True, True)))
+        self._program = _batched_program(self._skeleton) if batched_layers else None
 
     def _call_member(self, params: TensorDict, *inputs: torch.Tensor) -> torch.Tensor:
         with params.to_module(self._skeleton):
             return self._skeleton(*inputs)
 
+    def _batched_forward(self, concat: bool, layers: list[_Layer], inputs: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        x = torch.cat(inputs, -1) if concat else inputs[0]
+        batch_shape = x.shape[:-1]
+        h = x.reshape(1, -1, x.shape[-1]).expand(self.size, -1, -1)  # [E, N, in], shared by all members
+        rows = h.shape[1]
+        params = self.params
+        folded = None  # (gain, shift) of a LayerNorm affine left for the next linear layer
+        for layer in layers:
+            if layer.kind == "linear":
+                w = params.get(layer.weight)  # [E, out, in]
+                b = None if layer.bias is None else params.get(layer.bias)  # [E, out]
+                if folded is not None:  # W (g x + c) + b = (W diag g) x + (W c + b)
+                    gain, shift = folded
+                    if shift is not None:
+                        shift = torch.matmul(w, shift.unsqueeze(-1)).squeeze(-1)
+                        b = shift if b is None else b + shift
+                    w = w * gain.unsqueeze(-2)
+                    folded = None
+                if b is None:
+                    h = torch.bmm(h, w.transpose(-1, -2))
+                else:
+                    h = torch.baddbmm(b.unsqueeze(-2), h, w.transpose(-1, -2))
+            elif layer.kind == "layer_norm":
+                h = F.layer_norm(h, layer.module.normalized_shape, eps=layer.module.eps)
+                if layer.weight is not None:
+                    gain = params.get(layer.weight)
+                    shift = None if layer.bias is None else params.get(layer.bias)
+                    # folding costs ~E*out*in, the affine ~E*rows*in: fold when there are many rows
+                    if layer.next_linear_out is not None and rows >= 2 * layer.next_linear_out:
+                        folded = (gain, shift)
+                    elif shift is None:
+                        h = h * gain.unsqueeze(-2)
+                    else:
+                        h = torch.addcmul(shift.unsqueeze(-2), h, gain.unsqueeze(-2))
+            else:
+                h = layer.module(h)
+        return h.reshape(self.size, *batch_shape, h.shape[-1])
+
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        if self.use_vmap and self._program is not None and (self._program[0] or len(inputs) == 1):
+            return self._batched_forward(*self._program, inputs)
         if self.use_vmap:
             in_dims = (0,) + (None,) * len(inputs)
             return torch.vmap(self._call_member, in_dims, randomness="error")(self.params, *inputs)

@@ -7,7 +7,7 @@ import torch
 from torch import nn
 from torchrl.modules import MLP
 
-__all__ = ["make_mlp", "xavier_uniform_init_"]
+__all__ = ["ConcatInputs", "make_mlp", "xavier_uniform_init_"]
 
 _ACTIVATIONS = {"gelu": nn.GELU, "relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 
@@ -84,3 +84,19 @@ def xavier_uniform_init_(module: nn.Module) -> nn.Module:
             if m.bias is not None:
                 nn.init.zeros_(m.bias)
     return module
+
+
+class ConcatInputs(nn.Module):
+    """Concatenates its inputs on the last dim, then applies ``net``: ``(x_1 [*B, d_1], ...) -> net([*B, sum d_i])``.
+
+    Examples:
+        >>> ConcatInputs(nn.Linear(5, 1))(torch.zeros(4, 2), torch.zeros(4, 3)).shape
+        torch.Size([4, 1])
+    """
+
+    def __init__(self, net: nn.Module):
+        super().__init__()
+        self.net = net
+
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat(inputs, -1))

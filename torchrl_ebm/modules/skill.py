@@ -12,7 +12,7 @@ from torchrl.data import Bounded
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
 from torchrl_ebm.modules.ensemble import StackedEnsemble
-from torchrl_ebm.modules.mlp import make_mlp
+from torchrl_ebm.modules.mlp import ConcatInputs, make_mlp
 
 __all__ = ["make_skill_actor", "make_skill_critic", "make_skill_value", "SkillCritic"]
 
@@ -54,7 +54,7 @@ def make_skill_actor(
     nn.init.xavier_uniform_(head.weight)
     head.weight.data.mul_(1e-2)
     nn.init.zeros_(head.bias)
-    loc_net = _Concat(nn.Sequential(trunk, head))
+    loc_net = ConcatInputs(nn.Sequential(trunk, head))
     module = TensorDictSequential(
         TensorDictModule(loc_net, in_keys=[observation_key, skill_key], out_keys=["loc_raw"]),
         TensorDictModule(
@@ -73,26 +73,13 @@ def make_skill_actor(
     )
 
 
-class _Concat(nn.Module):
-    """Concatenates its inputs on the last dim, then applies ``net``."""
-
-    def __init__(self, net: nn.Module):
-        super().__init__()
-        self.net = net
-
-    def forward(self, *inputs):
-        import torch
-
-        return self.net(torch.cat(inputs, -1))
-
-
 class SkillCritic(nn.Module):
     """An ensemble of Q(s, z, a) LN-MLPs: ``(obs, skill, action) -> [*B, E]`` (one value per member)."""
 
     def __init__(self, observation_dim, skill_dim, action_dim, *, num_cells=(512, 512, 512), ensemble_size=2):
         super().__init__()
         self.ensemble = StackedEnsemble(
-            lambda: _Concat(make_mlp(observation_dim + skill_dim + action_dim, 1, num_cells)), ensemble_size
+            lambda: ConcatInputs(make_mlp(observation_dim + skill_dim + action_dim, 1, num_cells)), ensemble_size
         )
 
     def forward(self, observation, skill, action):
@@ -128,7 +115,7 @@ def make_skill_value(
 ) -> ValueOperator:
     """HILP's skill value V(s, z): one LN-MLP, writing ``state_value [*B, 1]``."""
     return ValueOperator(
-        _Concat(make_mlp(observation_dim + skill_dim, 1, num_cells)),
+        ConcatInputs(make_mlp(observation_dim + skill_dim, 1, num_cells)),
         in_keys=[observation_key, skill_key],
         out_keys=["state_value"],
     )

@@ -3,5 +3,6 @@ from torchrl_ebm.objectives.energy_shaping import EnergyShapingLoss
 from torchrl_ebm.objectives.hilbert_representation import expectile_loss, HilbertRepresentationLoss
 from torchrl_ebm.objectives.seed_stack import SeedStack
 from torchrl_ebm.objectives.skill_policy import sample_unit_skills, SkillPolicyLoss
+from torchrl_ebm.objectives.target_update import ForeachSoftUpdate
 
-__all__ = ["HilbertRepresentationLoss", "SkillPolicyLoss", "EnergyShapingLoss", "SeedStack", "expectile_loss", "sample_unit_skills"]
+__all__ = ["HilbertRepresentationLoss", "SkillPolicyLoss", "EnergyShapingLoss", "SeedStack", "ForeachSoftUpdate", "expectile_loss", "sample_unit_skills"]

@@ -117,8 +117,8 @@ class SeedStack(nn.Module):
     def soft_update(self, tau: float) -> None:
         """``target <- target + (1 - eps) (online - target)``, ``eps = 1 - tau`` (torchrl ``SoftUpdate``)."""
         weight = 1 - (1 - tau)
-        for target, online in self._targets:
-            self._stacked.get(target).lerp_(self._stacked.get(online), weight)
+        torch._foreach_lerp_([self._stacked.get(target) for target, _ in self._targets],
+                             [self._stacked.get(online) for _, online in self._targets], weight)
 
     def seed_params(self, s: int) -> TensorDict:
         """Seed ``s``'s parameters and buffers (views), loadable with ``.to_module(copy)``."""
