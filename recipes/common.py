@@ -1,6 +1,7 @@
 """Helpers shared by the recipes: seeding, datasets, loggers, metric averaging, config checks."""
 from __future__ import annotations
 
+import contextlib
 import json
 import random
 from pathlib import Path
@@ -31,6 +32,19 @@ def resolve_device(name: str) -> torch.device:
     if device.type == "cuda" and device.index is not None and device.index >= torch.cuda.device_count():
         raise OGBenchInputError(f"device={name!r}: this machine has {torch.cuda.device_count()} CUDA device(s)")
     return device
+
+
+PRECISIONS = {"float32": None, "bfloat16": torch.bfloat16}
+
+
+def autocast(precision: str, device: torch.device):
+    """The context for a training step's forward: ``torch.autocast`` to bfloat16 for
+    ``precision="bfloat16"`` (matmuls in bfloat16, outputs/losses/optimizer in float32), a no-op
+    for ``"float32"``."""
+    if precision not in PRECISIONS:
+        raise OGBenchInputError(f"train.precision={precision!r}: expected one of {sorted(PRECISIONS)}")
+    dtype = PRECISIONS[precision]
+    return contextlib.nullcontext() if dtype is None else torch.autocast(device.type, dtype=dtype)
 
 
 def make_goal_buffers(cfg: DictConfig, *, batch_size: int, actor_goals: GoalSampling | None = None):
@@ -82,6 +96,8 @@ def resume_signature(cfg: DictConfig, keys=("task", "seed", "data", "model", "lo
     """The config entries that must not change when a run is resumed (plus the batch size)."""
     sub = {k: OmegaConf.to_container(cfg[k], resolve=True) if OmegaConf.is_config(cfg[k]) else cfg[k] for k in keys}
     sub["batch_size"] = cfg.train.batch_size
+    if cfg.train.get("precision", "float32") != "float32":  # (absent from float32 runs' signatures)
+        sub["precision"] = cfg.train.precision
     return json.dumps(sub, sort_keys=True)
 
 
@@ -89,7 +105,7 @@ def check_resume(saved_signature: str, cfg: DictConfig, checkpoint: Path) -> Non
     if saved_signature != resume_signature(cfg):
         raise OGBenchInputError(
             f"{checkpoint}: this checkpoint was written with a different config "
-            f"(task/seed/data/model/loss/optim/batch size); resume with the original config, pass "
+            f"(task/seed/data/model/loss/optim/batch size/precision); resume with the original config, pass "
             f"train.resume=false to start over, or choose another hydra.run.dir"
         )
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from common import check_resume, log_metrics, make_goal_buffers, make_logger, MetricMeans, resolve_device, \
+from common import autocast, check_resume, log_metrics, make_goal_buffers, make_logger, MetricMeans, resolve_device, \
     resume_signature, \
     seed_everything, training_loop
 from torchrl_ebm.devices import module_device
@@ -129,9 +129,13 @@ def train_hilp(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) -
         total = sum(v for k, v in out.items() if k.startswith("loss_"))
         return total, out
 
+    precision = str(cfg.train.get("precision", "float32"))
+    autocast(precision, device)  # validates the value before training starts
+
     def update(batch):
         optimizer.zero_grad(set_to_none=True)
-        total, out = losses(batch)
+        with autocast(precision, device):
+            total, out = losses(batch)
         total.backward()
         # HILP updates the targets from the pre-update parameters, so step them before Adam.
         for u in updaters:
@@ -143,7 +147,8 @@ def train_hilp(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) -
         with torch.no_grad(), torch.random.fork_rng():
             val = MetricMeans()
             for _ in range(cfg.train.val_batches):
-                val.add(losses(val_rb.sample().to(device))[1])
+                with autocast(precision, device):
+                    val.add(losses(val_rb.sample().to(device))[1])
         return val.pop()
 
     history = []

@@ -13,10 +13,10 @@ from torchrl_ebm.modules import ConcatInputs, HilbertEncoder, hilbert_value, mak
 def test_mlp_layer_order_matches_ogbench():
     net = make_mlp(3, 4, (8, 8))
     kinds = [type(m).__name__ for m in net]
-    assert kinds == ["Linear", "GELU", "LayerNorm", "Linear", "GELU", "LayerNorm", "Linear"]
+    assert kinds == ["Linear", "GELU", "LayerNorm", "Linear", "GELU", "LayerNorm", "FullPrecisionLinear"]
     assert all(torch.all(m.bias == 0) for m in net if isinstance(m, nn.Linear))
     no_ln = make_mlp(3, 4, (8,), layer_norm=False, activation="relu", activate_last_layer=True)
-    assert [type(m).__name__ for m in no_ln] == ["Linear", "ReLU", "Linear", "ReLU"]
+    assert [type(m).__name__ for m in no_ln] == ["Linear", "ReLU", "FullPrecisionLinear", "ReLU"]
 
 
 def test_ensemble_members_differ_and_vmap_equals_loop():

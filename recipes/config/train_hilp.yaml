@@ -50,6 +50,8 @@ train:
   checkpoint_interval: 5000
   resume: true
   stop_after: null          # stop (after a checkpoint) once this invocation has done N steps
+  precision: float32        # float32 | bfloat16: mixed precision (torch.autocast; bfloat16 hidden layers,
+                            # float32 outputs, losses and Adam), for CPUs with AMX / bf16 and GPUs
 
 eval:
   interval: ${size.eval_interval}   # 0: only at the end

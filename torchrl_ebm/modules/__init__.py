@@ -2,12 +2,13 @@
 from torchrl_ebm.modules.energy import composed_energy, TransitionEnergy
 from torchrl_ebm.modules.ensemble import StackedEnsemble
 from torchrl_ebm.modules.hilbert import hilbert_value, HilbertEncoder
-from torchrl_ebm.modules.mlp import ConcatInputs, make_mlp, xavier_uniform_init_
+from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp, xavier_uniform_init_
 from torchrl_ebm.modules.refine import refine, RefinementError, RefinementResult
 from torchrl_ebm.modules.skill import make_skill_actor, make_skill_critic, make_skill_value, SkillCritic
 
 __all__ = [
     "ConcatInputs",
+    "FullPrecisionLinear",
     "make_mlp",
     "xavier_uniform_init_",
     "StackedEnsemble",

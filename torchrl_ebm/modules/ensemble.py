@@ -12,7 +12,7 @@ from torch import nn
 
 from torchrl.modules import MLP
 
-from torchrl_ebm.modules.mlp import ConcatInputs
+from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear
 
 __all__ = ["StackedEnsemble"]
 
@@ -53,7 +53,7 @@ def _batched_program(module: nn.Module, prefix: tuple[str, ...] = ()) -> tuple[b
             return False
         if type(m) in (nn.Sequential, MLP):  # with one input, MLP is a plain Sequential
             return all(walk(child, keys + (name,)) for name, child in m.named_children())
-        if type(m) is nn.Linear:
+        if type(m) in (nn.Linear, FullPrecisionLinear):
             layers.append(_Layer("linear", keys + ("weight",), keys + ("bias",) if m.bias is not None else None, m))
             return True
         if type(m) is nn.LayerNorm and len(m.normalized_shape) == 1:
@@ -143,10 +143,11 @@ class StackedEnsemble(nn.Module):
                         b = shift if b is None else b + shift
                     w = w * gain.unsqueeze(-2)
                     folded = None
-                if b is None:
-                    h = torch.bmm(h, w.transpose(-1, -2))
+                if type(layer.module) is FullPrecisionLinear and torch.is_autocast_enabled(h.device.type):
+                    with torch.autocast(h.device.type, enabled=False):
+                        h = self._linear(h.to(w.dtype), w, b)
                 else:
-                    h = torch.baddbmm(b.unsqueeze(-2), h, w.transpose(-1, -2))
+                    h = self._linear(h, w, b)
             elif layer.kind == "layer_norm":
                 h = F.layer_norm(h, layer.module.normalized_shape, eps=layer.module.eps)
                 if layer.weight is not None:
@@ -162,6 +163,12 @@ class StackedEnsemble(nn.Module):
             else:
                 h = layer.module(h)
         return h.reshape(self.size, *batch_shape, h.shape[-1])
+
+    @staticmethod
+    def _linear(h: torch.Tensor, w: torch.Tensor, b: torch.Tensor | None) -> torch.Tensor:
+        if b is None:
+            return torch.bmm(h, w.transpose(-1, -2))
+        return torch.baddbmm(b.unsqueeze(-2), h, w.transpose(-1, -2))
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
         if self.use_vmap and self._program is not None and (self._program[0] or len(inputs) == 1):

@@ -7,7 +7,7 @@ import torch
 from torch import nn
 from torchrl.modules import MLP
 
-__all__ = ["ConcatInputs", "make_mlp", "xavier_uniform_init_"]
+__all__ = ["ConcatInputs", "FullPrecisionLinear", "make_mlp", "xavier_uniform_init_"]
 
 _ACTIVATIONS = {"gelu": nn.GELU, "relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 
@@ -69,8 +69,9 @@ def make_mlp(
             activate_last_layer=activate_last_layer,
         )
     xavier_uniform_init_(net)
+    last = [m for m in net.modules() if isinstance(m, nn.Linear)][-1]
+    last.__class__ = FullPrecisionLinear  # same parameters; float32 under mixed precision
     if final_init_scale is not None:
-        last = [m for m in net.modules() if isinstance(m, nn.Linear)][-1]
         with torch.no_grad():
             last.weight.mul_(final_init_scale)
     return net
@@ -100,3 +101,24 @@ class ConcatInputs(nn.Module):
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat(inputs, -1))
+
+
+class FullPrecisionLinear(nn.Linear):
+    """An ``nn.Linear`` that computes in its parameters' dtype even under ``torch.autocast``.
+
+    Output layers use it so that mixed precision (bfloat16 hidden layers) still returns float32
+    values, latents and means: bfloat16 keeps ~3 significant digits, too coarse for TD targets
+    such as ``r + gamma * V`` with ``|V| ~ 100``. Same parameters and ``state_dict`` as ``nn.Linear``.
+
+    Examples:
+        >>> lin = FullPrecisionLinear(4, 2)
+        >>> with torch.autocast("cpu", dtype=torch.bfloat16):
+        ...     lin(torch.zeros(3, 4, dtype=torch.bfloat16)).dtype
+        torch.float32
+    """
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if torch.is_autocast_enabled(x.device.type):
+            with torch.autocast(x.device.type, enabled=False):
+                return super().forward(x.to(self.weight.dtype))
+        return super().forward(x)

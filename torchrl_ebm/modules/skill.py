@@ -12,7 +12,7 @@ from torchrl.data import Bounded
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
 from torchrl_ebm.modules.ensemble import StackedEnsemble
-from torchrl_ebm.modules.mlp import ConcatInputs, make_mlp
+from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp
 
 __all__ = ["make_skill_actor", "make_skill_critic", "make_skill_value", "SkillCritic"]
 
@@ -50,7 +50,7 @@ def make_skill_actor(
         make_mlp(observation_dim + skill_dim, num_cells[-1], num_cells[:-1], layer_norm=False, activation="relu",
                  activate_last_layer=True),
     )
-    head = nn.Linear(num_cells[-1], action_dim)
+    head = FullPrecisionLinear(num_cells[-1], action_dim)  # float32 means under mixed precision
     nn.init.xavier_uniform_(head.weight)
     head.weight.data.mul_(1e-2)
     nn.init.zeros_(head.bias)
