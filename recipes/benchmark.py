@@ -14,6 +14,7 @@ from tensordict import TensorDict
 from torch.utils._python_dispatch import TorchDispatchMode
 from torch.utils.flop_counter import flop_registry
 
+from common import autocast
 from hilp import make_hilp_modules
 from hilp_seeds import hilp_losses
 from torchrl_ebm.checkpoint import atomic_write_text
@@ -43,8 +44,8 @@ class FlopCounter(TorchDispatchMode):
         return out
 
 
-def matmul_peak_gflops(n: int = 512, repeats: int = 200) -> float:
-    a, b = torch.randn(n, n), torch.randn(n, n)
+def matmul_peak_gflops(n: int = 512, repeats: int = 200, dtype: torch.dtype = torch.float32) -> float:
+    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
     for _ in range(10):
         a @ b
     start = time.perf_counter()
@@ -72,7 +73,8 @@ def _measure(step_fn, warmup: int, timed: int) -> tuple[float, float]:
     return timed / (time.perf_counter() - start), float(flops)
 
 
-def bench_hilp(size: DictConfig, cfg: DictConfig) -> dict:
+def bench_hilp(size: DictConfig, cfg: DictConfig, precision: str = "float32") -> dict:
+    """The HILP update as train_hilp runs it (``train.precision=precision``)."""
     model_cfg = OmegaConf.create({"hidden": list(size.hidden), "latent_dim": 32, "encoder_ensemble": 2,
                                   "critic_ensemble": 2, "layer_norm": True})
     m = make_hilp_modules(model_cfg, 2, 2)
@@ -83,8 +85,10 @@ def bench_hilp(size: DictConfig, cfg: DictConfig) -> dict:
 
     def step():
         opt.zero_grad()
-        out = hl(batch).update(sl(batch))
-        sum(v for k, v in out.items() if k.startswith("loss_")).backward()
+        with autocast(precision, torch.device("cpu")):
+            out = hl(batch).update(sl(batch))
+            total = sum(v for k, v in out.items() if k.startswith("loss_"))
+        total.backward()
         for u in ups:
             u.step()
         opt.step()
@@ -196,33 +200,54 @@ def bench_eval(cfg: DictConfig) -> dict:
 def run_benchmark(cfg: DictConfig) -> dict:
     if cfg.threads:
         torch.set_num_threads(int(cfg.threads))
-    peak = matmul_peak_gflops()
+    peaks = {"float32": matmul_peak_gflops()}
+    if "bfloat16" in cfg.hilp_precisions:
+        peaks["bfloat16"] = matmul_peak_gflops(dtype=torch.bfloat16)
     res = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
                        "torch_threads": torch.get_num_threads(), "torch": torch.__version__},
-           "matmul_peak_gflops": peak, "sizes": {}}
+           "matmul_peak_gflops": peaks["float32"], "matmul_peak_gflops_by_dtype": peaks, "sizes": {}}
     for name in cfg.sizes:
         size = OmegaConf.load(CONFIG_DIR / "size" / f"{name}.yaml")
-        entry = {"hilp": bench_hilp(size, cfg), "ebm": bench_ebm(size, cfg), "planner": bench_planner(size, cfg)}
+        entry = {}
+        for precision in cfg.hilp_precisions:
+            entry[_hilp_entry(precision)] = {**bench_hilp(size, cfg, precision), "precision": precision}
+        entry["ebm"] = {**bench_ebm(size, cfg), "precision": "float32"}
+        entry["planner"] = bench_planner(size, cfg)
         if name in cfg.seed_stack_sizes:
             entry["seed_stack"] = bench_seed_stack(size, cfg)
-        for loss in ("hilp", "ebm"):
+        for loss in _loss_entries(entry):
             e = entry[loss]
             e["gflops_per_second"] = e["flops_per_step"] * e["steps_per_second"] / 1e9
-            e["fraction_of_peak"] = e["gflops_per_second"] / peak
+            e["fraction_of_peak"] = e["gflops_per_second"] / peaks[e["precision"]]
+            agent, ref = cfg.reference[name][loss.split("_")[0]]
+            e["reference"] = {"agent": agent, "steps_per_second": ref, "ratio": e["steps_per_second"] / ref}
         res["sizes"][name] = entry
     res["evaluation"] = bench_eval(cfg)
     return res
 
 
+def _hilp_entry(precision: str) -> str:
+    return "hilp" if precision == "float32" else f"hilp_{precision}"
+
+
+def _loss_entries(entry: dict) -> list[str]:
+    return [k for k in entry if k.startswith("hilp") or k == "ebm"]
+
+
 def to_markdown(res: dict) -> str:
+    peaks = res.get("matmul_peak_gflops_by_dtype", {"float32": res["matmul_peak_gflops"]})
     lines = [f"Machine: {res['machine']['platform']}, {res['machine']['torch_threads']} torch threads, "
-             f"matmul peak {res['matmul_peak_gflops']:.0f} GFLOP/s (512x512 fp32).", "",
-             "| size | loss | steps/s | GFLOP/step | GFLOP/s | % of peak |", "|---|---|---|---|---|---|"]
+             "matmul peak (512x512) " + ", ".join(f"{v:.0f} GFLOP/s {k}" for k, v in peaks.items()) + ".", "",
+             "| size | loss | precision | steps/s | GFLOP/step | GFLOP/s | % of peak | reference (JAX, steps/s) | ratio |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, e in res["sizes"].items():
-        for loss in ("hilp", "ebm"):
+        for loss in _loss_entries(e):
             x = e[loss]
-            lines.append(f"| {name} | {loss} | {x['steps_per_second']:.1f} | {x['flops_per_step'] / 1e9:.2f} | "
-                         f"{x['gflops_per_second']:.1f} | {100 * x['fraction_of_peak']:.0f} |")
+            ref = x["reference"]
+            lines.append(f"| {name} | {loss.split('_')[0]} | {x['precision']} | {x['steps_per_second']:.1f} | "
+                         f"{x['flops_per_step'] / 1e9:.2f} | {x['gflops_per_second']:.1f} | "
+                         f"{100 * x['fraction_of_peak']:.0f} | {ref['agent']} {ref['steps_per_second']} | "
+                         f"{ref['ratio']:.2f} |")
     lines += ["", "| size | planner decision (ms) |", "|---|---|"]
     for name, e in res["sizes"].items():
         lines.append(f"| {name} | " + ", ".join(f"{k.split('batch')[1]}: {v:.2f}" for k, v in e["planner"].items()) + " |")

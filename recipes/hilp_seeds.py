@@ -15,8 +15,8 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict
 from torch import nn
 
-from common import log_metrics, make_goal_buffers, make_logger, resolve_device, resume_signature, seed_everything, \
-    training_loop
+from common import autocast, log_metrics, make_goal_buffers, make_logger, resolve_device, resume_signature, \
+    seed_everything, training_loop
 from hilp import _flat_eval, evaluate_hilp, make_hilp_modules, MODEL_FILE, save_hilp_model
 from torchrl_ebm.checkpoint import atomic_write_text, load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from torchrl_ebm.errors import OGBenchInputError
@@ -88,9 +88,13 @@ def train_hilp_seeds(cfg: DictConfig, root: str | Path, *, progress: bool = True
             parts.append(batch)
         return torch.stack(parts).to(device, non_blocking=True)
 
+    precision = str(cfg.train.get("precision", "float32"))
+    autocast(precision, device)  # validates the value before training starts
+
     def update(batch: TensorDict) -> TensorDict:
         optimizer.zero_grad(set_to_none=True)
-        out = stack(batch)
+        with autocast(precision, device):
+            out = stack(batch)
         sum(v.sum() for v in out.values()).backward()
         stack.soft_update(float(cfg.loss.tau))  # before Adam, as train_hilp
         optimizer.step()

@@ -26,7 +26,13 @@ def test_benchmark_runs_at_tiny_size():
     tiny = res["sizes"]["tiny"]
     assert tiny["hilp"]["steps_per_second"] > 0 and tiny["hilp"]["flops_per_step"] > 0
     assert set(tiny["planner"]) == {"decision_ms_batch1", "decision_ms_batch250"}
-    assert "| tiny | hilp |" in to_markdown(res)
+    assert tiny["hilp_bfloat16"]["precision"] == "bfloat16" and tiny["hilp_bfloat16"]["steps_per_second"] > 0
+    # the same update is counted whatever the precision; the reference ratio is steps/s over GCIQL's
+    assert tiny["hilp_bfloat16"]["flops_per_step"] == tiny["hilp"]["flops_per_step"]
+    ref = tiny["hilp"]["reference"]
+    assert ref["agent"] == "GCIQL" and abs(ref["ratio"] - tiny["hilp"]["steps_per_second"] / 70) < 1e-9
+    md = to_markdown(res)
+    assert "| tiny | hilp | float32 |" in md and "| tiny | hilp | bfloat16 |" in md and "| tiny | ebm | float32 |" in md
     ev = res["evaluation"]
     assert ev["batched_vector_env_steps_per_second"] > 0 and ev["speedup"] > 0 and "vector env" in to_markdown(res)
     assert tiny["seed_stack"]["gain"] > 0 and "seed-steps/s" in to_markdown(res)

@@ -90,3 +90,28 @@ def test_evaluate_recipe(small_navigate, data_dir, tmp_path):
         bad = compose("evaluate", overrides=[f"checkpoint={tmp_path / 'nope.pt'}"])
     with pytest.raises(OGBenchInputError, match="not found"):
         run_evaluation(bad)
+
+
+def test_bfloat16_precision_trains_in_mixed_precision_and_checks_its_value(small_navigate, data_dir, tmp_path):
+    common = [*TINY, "train.steps=10", "train.val_interval=5", "eval.interval=0"]
+    fp32 = train_hilp(_cfg(data_dir, tmp_path, *common), tmp_path / "fp32", progress=False)
+    bf16 = train_hilp(_cfg(data_dir, tmp_path, *common, "train.precision=bfloat16"), tmp_path / "bf16", progress=False)
+    assert bf16["steps"] == 10
+    a = torch.load(tmp_path / "fp32" / "checkpoints" / "last.pt", weights_only=False)["hilbert_loss"]
+    b = torch.load(tmp_path / "bf16" / "checkpoints" / "last.pt", weights_only=False)["hilbert_loss"]
+    for name, tensor in b.items():  # parameters stay float32, and moved differently (bfloat16 matmuls)
+        assert tensor.dtype == a[name].dtype
+    assert any(not torch.equal(t, a[n]) for n, t in b.items() if n.startswith("encoder_network_params"))
+    # same data and start: after 10 steps the validation losses agree to bfloat16 rounding
+    def val_losses(run):
+        rows = (tmp_path / run / "logs" / "scalars" / "val" / "loss_hilbert.csv").read_text().split()
+        return [float(r.split(",")[-1]) for r in rows]
+    assert fp32["steps"] == 10 and len(val_losses("fp32")) == len(val_losses("bf16")) >= 1
+    for x, y in zip(val_losses("fp32"), val_losses("bf16")):
+        assert abs(x - y) <= 0.05 * abs(x), (x, y)
+    with pytest.raises(OGBenchInputError, match="train.precision"):
+        train_hilp(_cfg(data_dir, tmp_path, *common, "train.precision=float16"), tmp_path / "bad", progress=False)
+    # a run is not resumed under another precision
+    train_hilp(_cfg(data_dir, tmp_path, *TINY, "train.stop_after=10"), tmp_path / "resume", progress=False)
+    with pytest.raises(OGBenchInputError, match="different config"):
+        train_hilp(_cfg(data_dir, tmp_path, *TINY, "train.precision=bfloat16"), tmp_path / "resume", progress=False)
