@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import platform
+import statistics
 import time
 from pathlib import Path
 
@@ -60,17 +61,22 @@ def _hilp_batch(b: int, ob: int = 2, act: int = 2) -> TensorDict:
                                 "terminated": torch.zeros(b, 1, dtype=torch.bool)}}, [b])
 
 
-def _measure(step_fn, warmup: int, timed: int) -> tuple[float, float]:
-    """(steps per second, FLOPs per step)."""
+def _measure(step_fn, warmup: int, timed: int, rounds: int = 1) -> tuple[float, float]:
+    """(steps per second, FLOPs per step): the median rate over ``rounds`` rounds of
+    ``ceil(timed / rounds)`` steps (robust to a neighbour's burst on a shared machine)."""
     for _ in range(warmup):
         step_fn()
     with FlopCounter() as counter:
         step_fn()
     flops = counter.total
-    start = time.perf_counter()
-    for _ in range(timed):
-        step_fn()
-    return timed / (time.perf_counter() - start), float(flops)
+    per_round = max(1, -(-int(timed) // int(rounds)))
+    rates = []
+    for _ in range(int(rounds)):
+        start = time.perf_counter()
+        for _ in range(per_round):
+            step_fn()
+        rates.append(per_round / (time.perf_counter() - start))
+    return statistics.median(rates), float(flops)
 
 
 def bench_hilp(size: DictConfig, cfg: DictConfig, precision: str = "float32") -> dict:
@@ -93,7 +99,8 @@ def bench_hilp(size: DictConfig, cfg: DictConfig, precision: str = "float32") ->
             u.step()
         opt.step()
 
-    return dict(zip(("steps_per_second", "flops_per_step"), _measure(step, cfg.warmup_steps, cfg.timed_steps)))
+    rate, flops = _measure(step, cfg.warmup_steps, cfg.timed_steps, cfg.timed_rounds)
+    return {"steps_per_second": rate, "flops_per_step": flops}
 
 
 def _hilp_box(size: DictConfig, seed: int) -> torch.nn.ModuleDict:
@@ -132,8 +139,8 @@ def bench_seed_stack(size: DictConfig, cfg: DictConfig) -> dict:
                 u.step()
             opts[s].step()
 
-    stacked, _ = _measure(stacked_step, cfg.warmup_steps, cfg.timed_steps)
-    separate, _ = _measure(separate_steps, cfg.warmup_steps, cfg.timed_steps)
+    stacked, _ = _measure(stacked_step, cfg.warmup_steps, cfg.timed_steps, cfg.timed_rounds)
+    separate, _ = _measure(separate_steps, cfg.warmup_steps, cfg.timed_steps, cfg.timed_rounds)
     return {"seeds": n, "stacked_seed_steps_per_second": n * stacked,
             "separate_seed_steps_per_second": n * separate, "gain": stacked / separate}
 
@@ -151,7 +158,8 @@ def bench_ebm(size: DictConfig, cfg: DictConfig) -> dict:
         loss(batch)["loss_refine"].backward()
         opt.step()
 
-    return dict(zip(("steps_per_second", "flops_per_step"), _measure(step, cfg.warmup_steps, cfg.timed_steps)))
+    rate, flops = _measure(step, cfg.warmup_steps, cfg.timed_steps, cfg.timed_rounds)
+    return {"steps_per_second": rate, "flops_per_step": flops}
 
 
 def bench_planner(size: DictConfig, cfg: DictConfig) -> dict:

@@ -4,6 +4,7 @@
 sizes: [cpu, paper]
 warmup_steps: 5
 timed_steps: 30
+timed_rounds: 5               # steps/s = median over rounds of timed_steps / timed_rounds steps
 planner_batches: [1, 250]
 planner_steps: 1              # the default planner.steps of train_ebm
 planner_repeats: 50
