@@ -20,7 +20,7 @@ from hilp import make_hilp_modules
 from hilp_seeds import hilp_losses
 from torchrl_ebm.checkpoint import atomic_write_text
 from torchrl_ebm.evaluation import evaluate_goal_policy
-from torchrl_ebm.modules import HilbertEncoder, make_skill_actor, TransitionEnergy
+from torchrl_ebm.modules import HilbertEncoder, make_mlp, make_skill_actor, StackedEnsemble, TransitionEnergy
 from torchrl_ebm.objectives import EnergyShapingLoss, ForeachSoftUpdate, HilbertRepresentationLoss, \
     sample_unit_skills, SeedStack, SkillPolicyLoss
 from torchrl_ebm.planning import EnergyPlanner, RefinementActor
@@ -45,14 +45,19 @@ class FlopCounter(TorchDispatchMode):
         return out
 
 
-def matmul_peak_gflops(n: int = 512, repeats: int = 200, dtype: torch.dtype = torch.float32) -> float:
+def matmul_peak_gflops(n: int = 512, repeats: int = 200, dtype: torch.dtype = torch.float32, rounds: int = 5) -> float:
+    """The best rate of ``rounds`` rounds of ``repeats`` ``n x n`` matmuls (a peak: a neighbour's
+    burst on a shared machine can only lower a round)."""
     a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
     for _ in range(10):
         a @ b
-    start = time.perf_counter()
-    for _ in range(repeats):
-        a @ b
-    return 2 * n**3 * repeats / (time.perf_counter() - start) / 1e9
+    best = 0.0
+    for _ in range(rounds):
+        start = time.perf_counter()
+        for _ in range(repeats):
+            a @ b
+        best = max(best, 2 * n**3 * repeats / (time.perf_counter() - start) / 1e9)
+    return best
 
 
 def _hilp_batch(b: int, ob: int = 2, act: int = 2) -> TensorDict:
@@ -101,6 +106,26 @@ def bench_hilp(size: DictConfig, cfg: DictConfig, precision: str = "float32") ->
 
     rate, flops = _measure(step, cfg.warmup_steps, cfg.timed_steps, cfg.timed_rounds)
     return {"steps_per_second": rate, "flops_per_step": flops}
+
+
+def gciql_flops_per_step(size: DictConfig, ob: int = 2, act: int = 2) -> float:
+    """FLOPs of one OGBench GCIQL update at this size, the reference HILP is compared with: the
+    value's target ``V(s', g)`` and the target critic ``Q̄(s, g, a)`` forwards, then forward and
+    backward of the critic ensemble (2), the value and the actor (the AWR actor loss reuses the
+    critic's and value's forwards, as XLA does with identical computations). Counted with the
+    same formulas on the same LN-MLPs (goal of the observation's size)."""
+    hidden, b = tuple(size.hidden), int(size.batch_size)
+    critic = StackedEnsemble(lambda: make_mlp(2 * ob + act, 1, hidden), 2)
+    target = StackedEnsemble(lambda: make_mlp(2 * ob + act, 1, hidden), 2)
+    value = make_mlp(2 * ob, 1, hidden)
+    actor = make_mlp(2 * ob, 2 * act, hidden, layer_norm=False)
+    s_g, s_g_a = torch.randn(b, 2 * ob), torch.randn(b, 2 * ob + act)
+    with FlopCounter() as counter:
+        with torch.no_grad():
+            value(s_g)
+            target(s_g_a)
+        (critic(s_g_a).sum() + value(s_g).sum() + actor(s_g).sum()).backward()
+    return float(counter.total)
 
 
 def _hilp_box(size: DictConfig, seed: int) -> torch.nn.ModuleDict:
@@ -223,12 +248,16 @@ def run_benchmark(cfg: DictConfig) -> dict:
         entry["planner"] = bench_planner(size, cfg)
         if name in cfg.seed_stack_sizes:
             entry["seed_stack"] = bench_seed_stack(size, cfg)
+        gciql_flops = gciql_flops_per_step(size)
         for loss in _loss_entries(entry):
             e = entry[loss]
             e["gflops_per_second"] = e["flops_per_step"] * e["steps_per_second"] / 1e9
             e["fraction_of_peak"] = e["gflops_per_second"] / peaks[e["precision"]]
             agent, ref = cfg.reference[name][loss.split("_")[0]]
             e["reference"] = {"agent": agent, "steps_per_second": ref, "ratio": e["steps_per_second"] / ref}
+            if agent == "GCIQL":  # the same comparison per FLOP: our GFLOP/s over the reference's
+                e["reference"]["flops_per_step"] = gciql_flops
+                e["reference"]["flop_ratio"] = e["gflops_per_second"] / (ref * gciql_flops / 1e9)
         res["sizes"][name] = entry
     res["evaluation"] = bench_eval(cfg)
     return res
@@ -246,8 +275,9 @@ def to_markdown(res: dict) -> str:
     peaks = res.get("matmul_peak_gflops_by_dtype", {"float32": res["matmul_peak_gflops"]})
     lines = [f"Machine: {res['machine']['platform']}, {res['machine']['torch_threads']} torch threads, "
              "matmul peak (512x512) " + ", ".join(f"{v:.0f} GFLOP/s {k}" for k, v in peaks.items()) + ".", "",
-             "| size | loss | precision | steps/s | GFLOP/step | GFLOP/s | % of peak | reference (JAX, steps/s) | ratio |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| size | loss | precision | steps/s | GFLOP/step | GFLOP/s | % of peak | reference (JAX, steps/s) | ratio "
+             "| reference GFLOP/step | ratio per FLOP |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, e in res["sizes"].items():
         for loss in _loss_entries(e):
             x = e[loss]
@@ -255,7 +285,8 @@ def to_markdown(res: dict) -> str:
             lines.append(f"| {name} | {loss.split('_')[0]} | {x['precision']} | {x['steps_per_second']:.1f} | "
                          f"{x['flops_per_step'] / 1e9:.2f} | {x['gflops_per_second']:.1f} | "
                          f"{100 * x['fraction_of_peak']:.0f} | {ref['agent']} {ref['steps_per_second']} | "
-                         f"{ref['ratio']:.2f} |")
+                         f"{ref['ratio']:.2f} | " + (f"{ref['flops_per_step'] / 1e9:.2f} | {ref['flop_ratio']:.2f} |"
+                                                   if "flop_ratio" in ref else "– | – |"))
     lines += ["", "| size | planner decision (ms) |", "|---|---|"]
     for name, e in res["sizes"].items():
         lines.append(f"| {name} | " + ", ".join(f"{k.split('batch')[1]}: {v:.2f}" for k, v in e["planner"].items()) + " |")
