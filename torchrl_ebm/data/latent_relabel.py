@@ -34,16 +34,20 @@ def value_guided_subgoal(
     if radius <= 0:
         raise ValueError(f"radius must be > 0, got {radius}")
     k = min(int(num_knns), candidates.shape[0])
-    d_start = torch.cdist(z_start, candidates) if start_distances is None else start_distances
-    subgoal = z_goal
-    done = (subgoal - z_start).norm(dim=-1) <= radius
+    subgoal = z_goal.clone()
+    active = ((subgoal - z_start).norm(dim=-1) > radius).nonzero().squeeze(-1)  # rows still too far
+    d_start = None
+    if active.numel():
+        d_start = torch.cdist(z_start[active], candidates) if start_distances is None else start_distances[active]
     for _ in range(int(max_recursions)):
-        if bool(done.all()):
+        if active.numel() == 0:
             break
-        score = torch.maximum(d_start, torch.cdist(subgoal, candidates))
-        midpoint = candidates[score.topk(k, dim=-1, largest=False).indices].mean(-2)
-        subgoal = torch.where(done.unsqueeze(-1), subgoal, midpoint)
-        done = done | ((subgoal - z_start).norm(dim=-1) <= radius)
+        # only the rows not yet within the radius are recomputed (the others keep their subgoal)
+        score = torch.maximum(d_start, torch.cdist(subgoal[active], candidates))
+        midpoint = candidates[score.topk(k, dim=-1, largest=False, sorted=False).indices].mean(-2)
+        subgoal[active] = midpoint
+        far = (midpoint - z_start[active]).norm(dim=-1) > radius
+        active, d_start = active[far], d_start[far]
     return subgoal
 
 
