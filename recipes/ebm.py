@@ -7,7 +7,7 @@ from pathlib import Path
 
 import torch
 from omegaconf import DictConfig, OmegaConf
-from tensordict.nn import TensorDictSequential
+from tensordict.nn import TensorDictModule, TensorDictSequential
 
 from common import check_resume, log_metrics, make_logger, MetricMeans, resolve_device, resume_signature, \
     seed_everything, \
@@ -44,13 +44,21 @@ def make_ebm_buffers(cfg: DictConfig, task: str):
     return out
 
 
-def latent_encoder(encoder) -> TensorDictSequential:
-    """observation / target_observation / goal -> latent / target_latent / goal_latent (member 0)."""
-    return TensorDictSequential(
-        encoder.latent_module("observation", "latent"),
-        encoder.latent_module("target_observation", "target_latent"),
-        encoder.latent_module("goal", "goal_latent"),
-    )
+class _EncodeTogether(torch.nn.Module):
+    """Member 0's latents of several equally shaped observation tensors, in one encoder call."""
+
+    def __init__(self, encoder):
+        super().__init__()
+        self.encoder = encoder
+
+    def forward(self, *observations: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        return self.encoder.encode(torch.cat(observations)).split(observations[0].shape[0])
+
+
+def latent_encoder(encoder) -> TensorDictModule:
+    """observation / target_observation / goal -> latent / target_latent / goal_latent (member 0, one call)."""
+    return TensorDictModule(_EncodeTogether(encoder), in_keys=["observation", "target_observation", "goal"],
+                            out_keys=["latent", "target_latent", "goal_latent"])
 
 
 def k_step_radius(cfg: DictConfig, encoder, encode, train_rb) -> float:
