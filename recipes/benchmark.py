@@ -93,10 +93,11 @@ def bench_hilp(size: DictConfig, cfg: DictConfig, precision: str = "float32") ->
     ups = [ForeachSoftUpdate(hl, tau=0.005), ForeachSoftUpdate(sl, tau=0.005)]
     opt = torch.optim.Adam(list(hl.parameters()) + list(sl.parameters()), lr=3e-4, fused=True)
     batch = _hilp_batch(int(size.batch_size))
+    mixed_precision = autocast(precision, torch.device("cpu"))
 
     def step():
         opt.zero_grad()
-        with autocast(precision, torch.device("cpu")):
+        with mixed_precision():
             out = hl(batch).update(sl(batch))
             total = sum(v for k, v in out.items() if k.startswith("loss_"))
         total.backward()

@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import random
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -37,14 +39,14 @@ def resolve_device(name: str) -> torch.device:
 PRECISIONS = {"float32": None, "bfloat16": torch.bfloat16}
 
 
-def autocast(precision: str, device: torch.device):
-    """The context for a training step's forward: ``torch.autocast`` to bfloat16 for
-    ``precision="bfloat16"`` (matmuls in bfloat16, outputs/losses/optimizer in float32), a no-op
-    for ``"float32"``."""
+def autocast(precision: str, device: torch.device) -> Callable[[], contextlib.AbstractContextManager]:
+    """A factory of the context for a training step's forward (the value is checked here, once):
+    ``torch.autocast`` to bfloat16 for ``precision="bfloat16"`` (matmuls in bfloat16, outputs,
+    losses and optimizer in float32), a no-op for ``"float32"``."""
     if precision not in PRECISIONS:
         raise OGBenchInputError(f"train.precision={precision!r}: expected one of {sorted(PRECISIONS)}")
     dtype = PRECISIONS[precision]
-    return contextlib.nullcontext() if dtype is None else torch.autocast(device.type, dtype=dtype)
+    return contextlib.nullcontext if dtype is None else functools.partial(torch.autocast, device.type, dtype=dtype)
 
 
 def make_goal_buffers(cfg: DictConfig, *, batch_size: int, actor_goals: GoalSampling | None = None):

@@ -9,8 +9,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from common import autocast, check_resume, log_metrics, make_goal_buffers, make_logger, MetricMeans, resolve_device, \
-    resume_signature, \
-    seed_everything, training_loop
+    resume_signature, seed_everything, training_loop
 from torchrl_ebm.devices import module_device
 from torchrl_ebm.checkpoint import atomic_write_text, load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from torchrl_ebm.evaluation import evaluate_goal_policy, latent_maze_distance_correlation
@@ -129,12 +128,11 @@ def train_hilp(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) -
         total = sum(v for k, v in out.items() if k.startswith("loss_"))
         return total, out
 
-    precision = str(cfg.train.get("precision", "float32"))
-    autocast(precision, device)  # validates the value before training starts
+    mixed_precision = autocast(str(cfg.train.precision), device)  # checked before training starts
 
     def update(batch):
         optimizer.zero_grad(set_to_none=True)
-        with autocast(precision, device):
+        with mixed_precision():
             total, out = losses(batch)
         total.backward()
         # HILP updates the targets from the pre-update parameters, so step them before Adam.
@@ -147,7 +145,7 @@ def train_hilp(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) -
         with torch.no_grad(), torch.random.fork_rng():
             val = MetricMeans()
             for _ in range(cfg.train.val_batches):
-                with autocast(precision, device):
+                with mixed_precision():
                     val.add(losses(val_rb.sample().to(device))[1])
         return val.pop()
 

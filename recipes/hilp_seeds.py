@@ -88,12 +88,11 @@ def train_hilp_seeds(cfg: DictConfig, root: str | Path, *, progress: bool = True
             parts.append(batch)
         return torch.stack(parts).to(device, non_blocking=True)
 
-    precision = str(cfg.train.get("precision", "float32"))
-    autocast(precision, device)  # validates the value before training starts
+    mixed_precision = autocast(str(cfg.train.precision), device)  # checked before training starts
 
     def update(batch: TensorDict) -> TensorDict:
         optimizer.zero_grad(set_to_none=True)
-        with autocast(precision, device):
+        with mixed_precision():
             out = stack(batch)
         sum(v.sum() for v in out.values()).backward()
         stack.soft_update(float(cfg.loss.tau))  # before Adam, as train_hilp

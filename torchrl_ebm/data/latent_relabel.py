@@ -36,9 +36,7 @@ def value_guided_subgoal(
     k = min(int(num_knns), candidates.shape[0])
     subgoal = z_goal.clone()
     active = ((subgoal - z_start).norm(dim=-1) > radius).nonzero().squeeze(-1)  # rows still too far
-    d_start = None
-    if active.numel():
-        d_start = torch.cdist(z_start[active], candidates) if start_distances is None else start_distances[active]
+    d_start = torch.cdist(z_start[active], candidates) if start_distances is None else start_distances[active]
     for _ in range(int(max_recursions)):
         if active.numel() == 0:
             break

@@ -28,6 +28,7 @@ class _Layer:
     module: nn.Module | None = None  # the elementwise layer / the LayerNorm (for its shape and eps)
     # layer_norm only: out_features of the Linear right after it (its affine may be folded into it)
     next_linear_out: int | None = None
+    full_precision: bool = False  # linear only: a FullPrecisionLinear (float32 under autocast)
 
 
 def _mark_foldable(layers: list[_Layer]) -> list[_Layer]:
@@ -54,7 +55,8 @@ def _batched_program(module: nn.Module, prefix: tuple[str, ...] = ()) -> tuple[b
         if type(m) in (nn.Sequential, MLP):  # with one input, MLP is a plain Sequential
             return all(walk(child, keys + (name,)) for name, child in m.named_children())
         if type(m) in (nn.Linear, FullPrecisionLinear):
-            layers.append(_Layer("linear", keys + ("weight",), keys + ("bias",) if m.bias is not None else None, m))
+            layers.append(_Layer("linear", keys + ("weight",), keys + ("bias",) if m.bias is not None else None, m,
+                                 full_precision=type(m) is FullPrecisionLinear))
             return True
         if type(m) is nn.LayerNorm and len(m.normalized_shape) == 1:
             affine = m.elementwise_affine
@@ -143,7 +145,7 @@ class StackedEnsemble(nn.Module):
                         b = shift if b is None else b + shift
                     w = w * gain.unsqueeze(-2)
                     folded = None
-                if type(layer.module) is FullPrecisionLinear and torch.is_autocast_enabled(h.device.type):
+                if layer.full_precision and torch.is_autocast_enabled(h.device.type):
                     with torch.autocast(h.device.type, enabled=False):
                         h = self._linear(h.to(w.dtype), w, b)
                 else:
