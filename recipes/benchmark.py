@@ -171,17 +171,21 @@ def bench_seed_stack(size: DictConfig, cfg: DictConfig) -> dict:
             "separate_seed_steps_per_second": n * separate, "gain": stacked / separate}
 
 
-def bench_ebm(size: DictConfig, cfg: DictConfig) -> dict:
+def bench_ebm(size: DictConfig, cfg: DictConfig, precision: str = "float32") -> dict:
+    """The energy-shaping update as train_ebm runs it (3 refinement steps, ``train.precision=precision``)."""
     energy = TransitionEnergy(32, num_cells=tuple(size.energy_hidden))
     loss = EnergyShapingLoss(energy, min_steps=3, max_steps=3)
     opt = torch.optim.Adam(loss.parameters(), lr=3e-4, fused=True)
     b = int(size.batch_size)
     batch = TensorDict(latent=torch.randn(b, 32), target_latent=torch.randn(b, 32), goal_latent=torch.randn(b, 32),
                        batch_size=[b])
+    mixed_precision = autocast(precision, torch.device("cpu"))
 
     def step():
         opt.zero_grad()
-        loss(batch)["loss_refine"].backward()
+        with mixed_precision():
+            out = loss(batch)
+        out["loss_refine"].backward()
         opt.step()
 
     rate, flops = _measure(step, cfg.warmup_steps, cfg.timed_steps, cfg.timed_rounds)
@@ -235,7 +239,7 @@ def run_benchmark(cfg: DictConfig) -> dict:
     if cfg.threads:
         torch.set_num_threads(int(cfg.threads))
     peaks = {"float32": matmul_peak_gflops()}
-    if "bfloat16" in cfg.hilp_precisions:
+    if "bfloat16" in cfg.precisions:
         peaks["bfloat16"] = matmul_peak_gflops(dtype=torch.bfloat16)
     res = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
                        "torch_threads": torch.get_num_threads(), "torch": torch.__version__},
@@ -243,9 +247,9 @@ def run_benchmark(cfg: DictConfig) -> dict:
     for name in cfg.sizes:
         size = OmegaConf.load(CONFIG_DIR / "size" / f"{name}.yaml")
         entry = {}
-        for precision in cfg.hilp_precisions:
-            entry[_hilp_entry(precision)] = {**bench_hilp(size, cfg, precision), "precision": precision}
-        entry["ebm"] = {**bench_ebm(size, cfg), "precision": "float32"}
+        for loss, bench in (("hilp", bench_hilp), ("ebm", bench_ebm)):
+            for precision in cfg.precisions:
+                entry[_entry(loss, precision)] = {**bench(size, cfg, precision), "precision": precision}
         entry["planner"] = bench_planner(size, cfg)
         if name in cfg.seed_stack_sizes:
             entry["seed_stack"] = bench_seed_stack(size, cfg)
@@ -264,12 +268,12 @@ def run_benchmark(cfg: DictConfig) -> dict:
     return res
 
 
-def _hilp_entry(precision: str) -> str:
-    return "hilp" if precision == "float32" else f"hilp_{precision}"
+def _entry(loss: str, precision: str) -> str:
+    return loss if precision == "float32" else f"{loss}_{precision}"
 
 
 def _loss_entries(entry: dict) -> list[str]:
-    return [k for k in entry if k.startswith("hilp") or k == "ebm"]
+    return [k for k in entry if k.split("_")[0] in ("hilp", "ebm")]
 
 
 def to_markdown(res: dict) -> str:

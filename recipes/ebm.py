@@ -9,7 +9,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictModule, TensorDictSequential
 
-from common import check_resume, log_metrics, make_logger, MetricMeans, resolve_device, resume_signature, \
+from common import autocast, check_resume, log_metrics, make_logger, MetricMeans, resolve_device, resume_signature, \
     seed_everything, \
     training_loop
 from hilp import load_hilp_model
@@ -157,11 +157,12 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
     run_dir = Path(run_dir)
     if not Path(cfg.hilp_checkpoint).is_file():
         raise OGBenchInputError(f"{cfg.hilp_checkpoint}: HILP checkpoint not found (train it with train_hilp.py)")
+    device = resolve_device(cfg.device)
+    mixed_precision = autocast(str(cfg.train.precision), device)  # bad values refused before anything is written
     run_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     task = resolve_task(cfg)
     seed_everything(cfg.seed)
-    device = resolve_device(cfg.device)
     hilp = load_hilp_model(cfg.hilp_checkpoint)
     hilp["encoder"], hilp["actor"] = hilp["encoder"].to(device), hilp["actor"].to(device)
     encoder = hilp["encoder"].requires_grad_(False)  # frozen: never trained here
@@ -216,8 +217,9 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
 
     def update(batch):
         with torch.no_grad():
-            batch = encode(batch)
-        out = loss(batch)
+            batch = encode(batch)  # float32 latents, as the planner sees them
+        with mixed_precision():
+            out = loss(batch)
         total = sum(v for k, v in out.items() if k.startswith("loss_"))
         optimizer.zero_grad(set_to_none=True)
         total.backward()
@@ -232,7 +234,8 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
                 for _ in range(cfg.train.val_batches):
                     with torch.no_grad():
                         batch = encode(val_rb.sample().to(device))
-                    val.add(loss(batch))
+                    with mixed_precision():
+                        val.add(loss(batch))
             finally:
                 loss.replay_buffer = replay
         return val.pop()

@@ -86,11 +86,12 @@ def evaluate_hilp(encoder, actor, cfg: DictConfig, dataset, *, seed: int, progre
 def train_hilp(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) -> dict:
     """Train HILP offline; resumable. Writes checkpoints, logs, ``hilp_model.pt`` and ``results.json``."""
     run_dir = Path(run_dir)
+    task = get_task(cfg.task)
+    device = resolve_device(cfg.device)
+    mixed_precision = autocast(str(cfg.train.precision), device)  # bad values refused before anything is written
     run_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
-    task = get_task(cfg.task)
     seed_everything(cfg.seed)
-    device = resolve_device(cfg.device)
     dataset, train_rb, val_rb = make_goal_buffers(cfg, batch_size=cfg.train.batch_size)
 
     modules = {k: m.to(device) for k, m in make_hilp_modules(cfg.model, task.observation_dim, task.action_dim).items()}
@@ -127,8 +128,6 @@ def train_hilp(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) -
         out = hilbert_loss(batch).update(skill_loss(batch))
         total = sum(v for k, v in out.items() if k.startswith("loss_"))
         return total, out
-
-    mixed_precision = autocast(str(cfg.train.precision), device)  # checked before training starts
 
     def update(batch):
         optimizer.zero_grad(set_to_none=True)

@@ -49,10 +49,11 @@ def train_hilp_seeds(cfg: DictConfig, root: str | Path, *, progress: bool = True
     seeds = [int(s) for s in cfg.seeds]
     if not seeds or len(set(seeds)) != len(seeds):
         raise OGBenchInputError(f"seeds must be a non-empty list of distinct integers, got {seeds}")
-    root.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(root / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     task = get_task(cfg.task)
     device = resolve_device(cfg.device)
+    mixed_precision = autocast(str(cfg.train.precision), device)  # bad values refused before anything is written
+    root.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(root / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
 
     boxes, streams = [], []
     for s in seeds:  # the same RNG consumption as train_hilp before its first step
@@ -87,8 +88,6 @@ def train_hilp_seeds(cfg: DictConfig, root: str | Path, *, progress: bool = True
             streams[i] = rng_state()
             parts.append(batch)
         return torch.stack(parts).to(device, non_blocking=True)
-
-    mixed_precision = autocast(str(cfg.train.precision), device)  # checked before training starts
 
     def update(batch: TensorDict) -> TensorDict:
         optimizer.zero_grad(set_to_none=True)

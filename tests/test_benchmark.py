@@ -35,6 +35,8 @@ def test_benchmark_runs_at_tiny_size():
     assert abs(ref["flop_ratio"] - per_flop) < 1e-9 and "flop_ratio" not in tiny["ebm"]["reference"]
     md = to_markdown(res)
     assert "| tiny | hilp | float32 |" in md and "| tiny | hilp | bfloat16 |" in md and "| tiny | ebm | float32 |" in md
+    assert tiny["ebm_bfloat16"]["flops_per_step"] == tiny["ebm"]["flops_per_step"] and "| tiny | ebm | bfloat16 |" in md
+    assert tiny["ebm_bfloat16"]["reference"]["agent"] == "CRL"
     ev = res["evaluation"]
     assert ev["batched_vector_env_steps_per_second"] > 0 and ev["speedup"] > 0 and "vector env" in to_markdown(res)
     assert tiny["seed_stack"]["gain"] > 0 and "seed-steps/s" in to_markdown(res)

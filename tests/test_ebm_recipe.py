@@ -65,6 +65,37 @@ def test_resume_gives_the_same_numbers(hilp_checkpoint, data_dir, tmp_path):
         torch.testing.assert_close(tensor, b[name], rtol=0, atol=0, msg=name)
 
 
+def test_bfloat16_precision_trains_the_energy_in_mixed_precision(hilp_checkpoint, data_dir, tmp_path):
+    common = ["train.steps=10", "train.val_interval=5", "eval.episodes_per_task=1", "eval.max_episode_steps=2",
+              "eval.compare_hilp=false", "eval.basin_states=16"]
+    train_ebm(_ebm_cfg(hilp_checkpoint, data_dir, tmp_path, *common), tmp_path / "fp32", progress=False)
+    train_ebm(_ebm_cfg(hilp_checkpoint, data_dir, tmp_path, *common, "train.precision=bfloat16"), tmp_path / "bf16",
+              progress=False)
+    a = torch.load(tmp_path / "fp32" / "checkpoints" / "last.pt", weights_only=False)["loss"]
+    b = torch.load(tmp_path / "bf16" / "checkpoints" / "last.pt", weights_only=False)["loss"]
+    for name, tensor in b.items():  # float32 parameters, moved differently (bfloat16 matmuls)
+        assert tensor.dtype == a[name].dtype, name
+    assert not torch.equal(a["energy_network.net.0.parametrizations.weight.original"],
+                           b["energy_network.net.0.parametrizations.weight.original"])
+
+    def val(run, metric):
+        rows = (tmp_path / run / "logs" / "scalars" / "val" / f"{metric}.csv").read_text().split()
+        return [float(r.split(",")[-1]) for r in rows]
+    # same data and start: the validation loss and refined distances agree to bfloat16 rounding
+    for metric in ("loss_refine", "ebm/final_distance"):
+        x, y = val("fp32", metric), val("bf16", metric)
+        assert len(x) == len(y) == 2
+        for u, v in zip(x, y):
+            assert abs(u - v) <= 0.05 * abs(u), (metric, u, v)
+    with pytest.raises(OGBenchInputError, match="train.precision"):
+        train_ebm(_ebm_cfg(hilp_checkpoint, data_dir, tmp_path, *common, "train.precision=half"), tmp_path / "bad",
+                  progress=False)
+    assert not (tmp_path / "bad").exists()  # refused before anything is written
+    with pytest.raises(OGBenchInputError, match="different config"):  # not resumed under another precision
+        train_ebm(_ebm_cfg(hilp_checkpoint, data_dir, tmp_path, *common, "train.precision=bfloat16", "train.steps=20"),
+                  tmp_path / "fp32", progress=False)
+
+
 def test_evaluate_policy_ebm(hilp_checkpoint, data_dir, tmp_path):
     train_ebm(_ebm_cfg(hilp_checkpoint, data_dir, tmp_path, "eval.compare_hilp=false"), tmp_path / "run",
               progress=False)

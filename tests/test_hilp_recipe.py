@@ -111,6 +111,7 @@ def test_bfloat16_precision_trains_in_mixed_precision_and_checks_its_value(small
         assert abs(x - y) <= 0.05 * abs(x), (x, y)
     with pytest.raises(OGBenchInputError, match="train.precision"):
         train_hilp(_cfg(data_dir, tmp_path, *common, "train.precision=float16"), tmp_path / "bad", progress=False)
+    assert not (tmp_path / "bad").exists()  # refused before anything is written
     # a run is not resumed under another precision
     train_hilp(_cfg(data_dir, tmp_path, *TINY, "train.stop_after=10"), tmp_path / "resume", progress=False)
     with pytest.raises(OGBenchInputError, match="different config"):

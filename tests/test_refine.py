@@ -71,5 +71,8 @@ def test_detach_between_steps_cuts_the_path_through_earlier_iterates():
 def test_nan_gradient_raises():
     with pytest.raises(RefinementError, match="NaN/inf.*row 1"):
         refine(lambda x: (x.sqrt()).sum(-1), torch.tensor([[1.0], [-1.0]]), steps=1, step_size=0.1)
+    # sqrt(|x| + x): row 0 steps from x = 1 to x < 0 where the gradient is inf; row 1 stays finite
+    with pytest.raises(RefinementError, match="step 1: .* 1 candidate.*row 0"):
+        refine(lambda x: (x.abs() + x).sqrt().sum(-1), torch.tensor([[1.0], [5.0]]), steps=3, step_size=2.0)
     with pytest.raises(ValueError, match="steps"):
         refine(lambda x: x.sum(-1), torch.zeros(1, 1), steps=-1, step_size=0.1)

@@ -64,6 +64,8 @@ train:
   checkpoint_interval: 5000
   resume: true
   stop_after: null
+  precision: float32        # float32 | bfloat16: mixed precision for the energy loss (torch.autocast; bfloat16
+                            # hidden layers, float32 energies and refinement iterates; docs/gpu.md)
 
 planner:
   steps: 1                  # refinement steps per decision at test time (best of {1, 3, 10}, docs/results.md)

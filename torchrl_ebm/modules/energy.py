@@ -11,11 +11,15 @@ from torch import nn
 from torch.nn.utils.parametrizations import spectral_norm
 from torchrl.modules import MLP
 
+from torchrl_ebm.modules.mlp import FullPrecisionLinear
+
 __all__ = ["TransitionEnergy", "composed_energy"]
 
 
-def _spectral_linear(in_features: int, out_features: int, bias: bool = True, device=None) -> nn.Module:
-    return spectral_norm(nn.Linear(in_features, out_features, bias=bias, device=device))
+def _spectral_linear(in_features: int, out_features: int, bias: bool = True, device=None,
+                     full_precision: bool = False) -> nn.Module:
+    linear = FullPrecisionLinear if full_precision else nn.Linear
+    return spectral_norm(linear(in_features, out_features, bias=bias, device=device))
 
 
 class TransitionEnergy(nn.Module):
@@ -23,7 +27,9 @@ class TransitionEnergy(nn.Module):
 
     An MLP on ``[z, z', z' - z]`` with spectral normalisation on every linear layer (each layer
     1-Lipschitz, so the landscape is smooth and its gradients bounded) and a smooth activation
-    (SiLU), so that second-order gradients through the refinement are informative.
+    (SiLU), so that second-order gradients through the refinement are informative. The output
+    layer is a :class:`~torchrl_ebm.modules.FullPrecisionLinear`: under bfloat16 autocast the
+    energy is still float32 (the spectral norms' power iterations are float32 either way).
 
     Args:
         latent_dim: d.
@@ -53,6 +59,7 @@ class TransitionEnergy(nn.Module):
             num_cells=list(num_cells),
             activation_class=activation,
             layer_class=_spectral_linear,
+            layer_kwargs=[{} for _ in num_cells] + [{"full_precision": True}],
         )
 
     def forward(self, z: torch.Tensor, z_next: torch.Tensor) -> torch.Tensor:

@@ -92,12 +92,6 @@ def refine(
                 x = x + noise_scale * eps
             energy = energy_fn(x).reshape(x.shape[0])
             (grad,) = torch.autograd.grad(energy.sum(), x, create_graph=create_graph)
-            if not torch.isfinite(grad).all():
-                bad = (~torch.isfinite(grad)).any(-1).nonzero().flatten()
-                raise RefinementError(
-                    f"refinement step {len(energies)}: the energy gradient is NaN/inf for {bad.numel()} "
-                    f"candidate(s) (first: row {int(bad[0])}); lower the step size or check the inputs"
-                )
             x = x - step_size * grad
             if not create_graph:
                 x = x.detach()
@@ -105,8 +99,26 @@ def refine(
             energies.append(energy if create_graph else energy.detach())
             grad_norms.append(grad.detach().norm(dim=-1))
     empty = x0.new_zeros(0, x0.shape[0])
+    norms = torch.stack(grad_norms) if grad_norms else empty
+    _check_finite(norms)
     return RefinementResult(
         iterates=torch.stack(iterates),
         energies=torch.stack(energies) if energies else empty,
-        grad_norms=torch.stack(grad_norms) if grad_norms else empty,
+        grad_norms=norms,
     )
+
+
+def _check_finite(grad_norms: torch.Tensor) -> None:
+    """Raise on a NaN/inf gradient (one check after the loop: no host sync per step).
+
+    A gradient is finite iff its norm is; a bad step makes every later iterate bad, so the
+    first bad step is reported.
+    """
+    finite = torch.isfinite(grad_norms)
+    if not finite.all():
+        step = int((~finite).any(-1).nonzero()[0])
+        bad = (~finite[step]).nonzero().flatten()
+        raise RefinementError(
+            f"refinement step {step}: the energy gradient is NaN/inf for {bad.numel()} "
+            f"candidate(s) (first: row {int(bad[0])}); lower the step size or check the inputs"
+        )

@@ -71,7 +71,8 @@ class EnergyShapingLoss(LossModule):
         energy_reg_coef: weight of the optional energy regulariser (0: off).
 
     Reads ``latent``, ``target_latent``, ``goal_latent`` (rename with :meth:`set_keys`). Returns
-    ``loss_refine`` (+ ``loss_contrastive``, ``loss_energy_reg`` when on) and ``ebm/*`` diagnostics.
+    ``loss_refine`` (+ ``loss_contrastive``, ``loss_energy_reg`` when on) and ``ebm/*`` diagnostics
+    (``ebm/energy_gap``: the refined energy at the first gradient point minus at the final candidate).
 
     Examples:
         >>> from torchrl_ebm.modules import TransitionEnergy
@@ -195,8 +196,8 @@ class EnergyShapingLoss(LossModule):
                     out["loss_contrastive"] = self.contrastive_coef * nn.functional.softplus(e_data - e_neg).mean()
                 if self.energy_reg_coef > 0:
                     out["loss_energy_reg"] = self.energy_reg_coef * (e_data**2 + e_neg**2).mean()
+            e_first = result.energies[0].detach()  # at x_0 (+ the first step's Langevin noise)
             with torch.no_grad():
-                e_first = self.energy_fn(z_t, z_goal)(x0)
                 e_last = self.energy_fn(z_t, z_goal)(final)
 
         if self.replay_buffer is not None:
