@@ -187,7 +187,7 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
                              init_noise=lc.init_noise, loss_on=lc.loss_on, composed_in_training=lc.composed_in_training,
                              detach_between_steps=lc.detach_between_steps, replay_fraction=lc.replay_fraction,
                              replay_capacity=lc.replay_capacity, contrastive_coef=lc.contrastive_coef,
-                             energy_reg_coef=lc.energy_reg_coef).to(device)
+                             energy_reg_coef=lc.energy_reg_coef, compile_gradient=bool(cfg.train.compile)).to(device)
     optimizer = torch.optim.Adam([
         {"params": list(energy.parameters()), "lr": cfg.optim.lr},
         {"params": [loss.log_alpha], "lr": cfg.optim.alpha_lr},

@@ -36,7 +36,8 @@ def _ebm_cfg(hilp_checkpoint, data_dir, tmp_path, *extra):
     return _compose("train_ebm", [
         f"hilp_checkpoint={hilp_checkpoint}", f"data.data_dir={data_dir}", f"data.cache_dir={tmp_path / 'cache'}",
         "size=tiny", "train.log_interval=5", "train.val_interval=10", "train.val_batches=1",
-        "train.checkpoint_interval=10", "eval.episodes_per_task=1", "eval.max_episode_steps=10", *extra])
+        "train.checkpoint_interval=10", "eval.episodes_per_task=1", "eval.max_episode_steps=10", "train.compile=false",
+        *extra])
 
 
 def test_tiny_end_to_end(hilp_checkpoint, data_dir, tmp_path):
@@ -94,6 +95,24 @@ def test_bfloat16_precision_trains_the_energy_in_mixed_precision(hilp_checkpoint
     with pytest.raises(OGBenchInputError, match="different config"):  # not resumed under another precision
         train_ebm(_ebm_cfg(hilp_checkpoint, data_dir, tmp_path, *common, "train.precision=bfloat16", "train.steps=20"),
                   tmp_path / "fp32", progress=False)
+
+
+def test_compile_setting_reaches_the_energy_gradient(hilp_checkpoint, data_dir, tmp_path, monkeypatch):
+    import torchrl_ebm.modules.energy as energy_module
+
+    calls = []
+
+    def eager_spy(*args):  # stands in for torch.compile's function (compiling is tested in test_analytic_gradient)
+        calls.append(args[3].shape[0])
+        return energy_module._energy_and_input_grads(*args)
+    monkeypatch.setattr(energy_module, "_compiled_energy_and_input_grads", lambda: eager_spy)
+    common = ["train.steps=2", "train.val_interval=0", "eval.episodes_per_task=1", "eval.max_episode_steps=2",
+              "eval.compare_hilp=false", "eval.basin_states=16"]
+    train_ebm(_ebm_cfg(hilp_checkpoint, data_dir, tmp_path, *common), tmp_path / "eager", progress=False)
+    assert calls == []
+    train_ebm(_ebm_cfg(hilp_checkpoint, data_dir, tmp_path, *common, "train.compile=true"), tmp_path / "compiled",
+              progress=False)
+    assert len(calls) >= 4  # two steps of at least two refinement steps each (planning stays eager)
 
 
 def test_evaluate_policy_ebm(hilp_checkpoint, data_dir, tmp_path):

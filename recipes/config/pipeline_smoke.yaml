@@ -19,6 +19,7 @@ ebm_overrides:
   - eval.episodes_per_task=1
   - eval.max_episode_steps=30
   - eval.basin_states=64
+  - train.compile=false     # compilation would take longer than these 20 steps
 generate:
   num_episodes: 10
   episode_length: 100

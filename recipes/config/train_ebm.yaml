@@ -66,6 +66,8 @@ train:
   stop_after: null
   precision: float32        # float32 | bfloat16: mixed precision for the energy loss (torch.autocast; bfloat16
                             # hidden layers, float32 energies and refinement iterates; docs/gpu.md)
+  compile: true             # torch.compile the energy's analytic input gradient (fused kernels; ~20 s of
+                            # compilation on the first steps, then +20-40% steps/s; docs/results.md)
 
 planner:
   steps: 1                  # refinement steps per decision at test time (best of {1, 3, 10}, docs/results.md)

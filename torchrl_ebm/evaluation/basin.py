@@ -5,7 +5,7 @@ import torch
 from torch import nn
 from torch.nn.utils import parametrize
 
-from torchrl_ebm.modules.energy import composed_energy
+from torchrl_ebm.modules.energy import composed_energy, composed_value_and_grad
 from torchrl_ebm.modules.refine import refine
 
 __all__ = ["basin_statistics"]
@@ -42,7 +42,8 @@ def basin_statistics(
     zg = z_goal.repeat_interleave(num_candidates, 0)
     x0 = zt + init_noise * torch.randn(zt.shape, generator=generator, dtype=zt.dtype).to(zt.device)
     with parametrize.cached():
-        result = refine(lambda x: composed_energy(energy, zt, x, zg), x0, steps=steps, step_size=step_size)
+        result = refine(lambda x: composed_energy(energy, zt, x, zg), x0, steps=steps, step_size=step_size,
+                        value_and_grad=composed_value_and_grad(energy, zt, zg))
     x0 = x0.reshape(b, num_candidates, d)
     final = result.final.reshape(b, num_candidates, d)
     centre = final.mean(1, keepdim=True)

@@ -1,5 +1,5 @@
 """Networks as (TensorDict) modules: MLP blocks, ensembles, the Hilbert encoder, HILP's skill networks."""
-from torchrl_ebm.modules.energy import composed_energy, TransitionEnergy
+from torchrl_ebm.modules.energy import composed_energy, composed_energy_and_grad, composed_value_and_grad, TransitionEnergy
 from torchrl_ebm.modules.ensemble import StackedEnsemble
 from torchrl_ebm.modules.hilbert import hilbert_value, HilbertEncoder
 from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp, xavier_uniform_init_
@@ -20,6 +20,8 @@ __all__ = [
     "SkillCritic",
     "TransitionEnergy",
     "composed_energy",
+    "composed_energy_and_grad",
+    "composed_value_and_grad",
     "refine",
     "RefinementResult",
     "RefinementError",

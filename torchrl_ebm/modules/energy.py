@@ -1,6 +1,7 @@
 """The transition energy E(z, z') and the composed energy E(z_t, x) + E(x, z_goal)."""
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 
 import torch
@@ -13,7 +14,54 @@ from torchrl.modules import MLP
 
 from torchrl_ebm.modules.mlp import FullPrecisionLinear
 
-__all__ = ["TransitionEnergy", "composed_energy"]
+__all__ = ["TransitionEnergy", "composed_energy", "composed_energy_and_grad", "composed_value_and_grad"]
+
+
+def _silu_and_derivative(h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    s = torch.sigmoid(h)
+    return h * s, s * (1 + h * (1 - s))  # silu(h), silu'(h)
+
+
+def _tanh_and_derivative(h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    a = torch.tanh(h)
+    return a, 1 - a * a
+
+
+_ACTIVATION_DERIVATIVES = {nn.SiLU: _silu_and_derivative, nn.Tanh: _tanh_and_derivative}
+_DERIVATIVES_BY_NAME = {k.__name__: v for k, v in _ACTIVATION_DERIVATIVES.items()}
+
+
+def _energy_and_input_grads(weights: list[torch.Tensor], biases: list[torch.Tensor], activations: tuple[str, ...],
+                            z: torch.Tensor, z_next: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """TransitionEnergy's MLP on ``[z, z', z' - z]`` and its input gradients, as plain tensor ops."""
+    x = torch.cat([z, z_next, z_next - z], -1)
+    derivatives = []
+    for w, b, act in zip(weights[:-1], biases[:-1], activations):
+        x, dx = _DERIVATIVES_BY_NAME[act](nn.functional.linear(x, w, b))
+        derivatives.append(dx)
+    w_out, b_out = weights[-1], biases[-1]  # [1, w], [1]: the output is a row dot product, float32 under autocast
+    energy = (x.to(w_out.dtype) * w_out[0]).sum(-1) + b_out[0]
+    g = w_out * derivatives[-1]  # dE/dh of the last hidden layer: [B, w]
+    for w, dx in zip(weights[-2:0:-1], derivatives[-2::-1]):
+        g = (g @ w) * dx
+    g_z, g_next, g_diff = (g @ weights[0]).to(z.dtype).split(z.shape[-1], -1)  # dE/d[z, z', z' - z]
+    return energy, g_z - g_diff, g_next + g_diff
+
+
+_COMPILED = None
+
+
+def _compiled_energy_and_input_grads():
+    global _COMPILED
+    if _COMPILED is None:
+        compiled = torch.compile(_energy_and_input_grads, dynamic=False)
+
+        def call(*args):
+            with warnings.catch_warnings():  # dynamo reads .grad of the (non-leaf) spectral-norm weights
+                warnings.filterwarnings("ignore", message="The .grad attribute of a Tensor that is not a leaf")
+                return compiled(*args)
+        _COMPILED = call
+    return _COMPILED
 
 
 def _spectral_linear(in_features: int, out_features: int, bias: bool = True, device=None,
@@ -65,6 +113,28 @@ class TransitionEnergy(nn.Module):
     def forward(self, z: torch.Tensor, z_next: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([z, z_next, z_next - z], -1)).squeeze(-1)
 
+    @property
+    def has_input_grads(self) -> bool:
+        """Whether :meth:`energy_and_input_grads` is available (the activation's derivative is known)."""
+        return all(type(m) in _ACTIVATION_DERIVATIVES for m in self.net if not isinstance(m, nn.Linear))
+
+    def energy_and_input_grads(self, z: torch.Tensor, z_next: torch.Tensor, *, compiled: bool = False
+                               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(E [B], dE/dz [B, d], dE/dz_next [B, d])`` by the chain rule written out (one forward pass
+        and one backward sweep of matmuls), a function of the parameters that autograd differentiates
+        to first order: refinement trained through it needs no double backward (same values as
+        autograd's to ~1e-7; tested). For SiLU and Tanh activations (:attr:`has_input_grads`).
+
+        ``compiled=True`` runs it through ``torch.compile`` (inductor fuses the elementwise chain;
+        one compilation per input shape).
+        """
+        if not self.has_input_grads:
+            raise NotImplementedError(f"no analytic input gradient for the activations of {self.net}")
+        linears = [m for m in self.net if isinstance(m, nn.Linear)]
+        kinds = tuple(type(m).__name__ for m in self.net if not isinstance(m, nn.Linear))
+        fn = _compiled_energy_and_input_grads() if compiled else _energy_and_input_grads
+        return fn([m.weight for m in linears], [m.bias for m in linears], kinds, z, z_next)
+
     def as_module(
         self, in_keys: Sequence[NestedKey] = ("latent", "subgoal_latent"), out_key: NestedKey = "energy"
     ) -> TensorDictModule:
@@ -75,3 +145,26 @@ class TransitionEnergy(nn.Module):
 def composed_energy(energy: nn.Module, z_t: torch.Tensor, x: torch.Tensor, z_goal: torch.Tensor) -> torch.Tensor:
     """``E(z_t, x) + E(x, z_goal)``: low where ``x`` is a plausible next latent *on the way to* the goal."""
     return energy(z_t, x) + energy(x, z_goal)
+
+
+def composed_energy_and_grad(energy: TransitionEnergy, z_t: torch.Tensor, x: torch.Tensor, z_goal: torch.Tensor,
+                             *, compiled: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(E(z_t, x) + E(x, z_goal) [B], its gradient in x [B, d])`` from
+    :meth:`TransitionEnergy.energy_and_input_grads`, both terms in one call of ``2B`` rows."""
+    b = x.shape[0]
+    e, g_first, g_second = energy.energy_and_input_grads(torch.cat([z_t, x]), torch.cat([x, z_goal]),
+                                                         compiled=compiled)
+    return e[:b] + e[b:], g_second[:b] + g_first[b:]
+
+
+def composed_value_and_grad(energy: nn.Module, z_t: torch.Tensor, z_goal: torch.Tensor, *, compiled: bool = False):
+    """``x -> composed_energy_and_grad(energy, z_t, x, z_goal)`` for :func:`~torchrl_ebm.modules.refine`'s
+    ``value_and_grad``, or None when ``energy`` has no analytic input gradient (autograd is used)."""
+    if not analytic_grads_available(energy):
+        return None
+    return lambda x: composed_energy_and_grad(energy, z_t, x, z_goal, compiled=compiled)
+
+
+def analytic_grads_available(energy: nn.Module) -> bool:
+    """Whether ``energy`` offers :meth:`TransitionEnergy.energy_and_input_grads`."""
+    return bool(getattr(energy, "has_input_grads", False))

@@ -42,6 +42,7 @@ def refine(
     create_graph: bool = False,
     detach_between_steps: bool = False,
     generator: torch.Generator | None = None,
+    value_and_grad: Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]] | None = None,
 ) -> RefinementResult:
     """Refine candidates ``x`` by gradient descent on ``energy_fn``: ``x <- x' - alpha * grad E(x')``.
 
@@ -64,6 +65,10 @@ def refine(
         detach_between_steps: with ``create_graph``, cut the graph between steps (each step's
             update stays differentiable w.r.t. the parameters, but not through earlier steps).
         generator: RNG for the Langevin noise.
+        value_and_grad: optional ``x -> (energy [B], grad_x [B, d])`` for the same energy, written out
+            analytically (e.g. :func:`~torchrl_ebm.modules.composed_energy_and_grad`); it replaces
+            autograd's gradient, so training through the refinement is first order in the
+            parameters instead of a double backward, and planning builds no graph at all.
 
     Returns:
         :class:`RefinementResult` with all iterates.
@@ -81,17 +86,23 @@ def refine(
         raise ValueError(f"steps must be >= 0, got {steps}")
     x = x0 if create_graph else x0.detach()
     iterates, energies, grad_norms = [x], [], []
-    with torch.enable_grad():  # planning runs under torch.no_grad(); the energy gradient is still needed
+    analytic = value_and_grad is not None
+    # planning runs under torch.no_grad(); autograd's energy gradient still needs a graph
+    with torch.enable_grad() if create_graph or not analytic else torch.no_grad():
         for _ in range(steps):
             if not create_graph or detach_between_steps:
                 x = x.detach()
-            if not x.requires_grad:
+            if not analytic and not x.requires_grad:
                 x = x.detach().requires_grad_(True)  # a new leaf: the caller's tensor is left alone
             if not (isinstance(noise_scale, (int, float)) and noise_scale == 0):
                 eps = torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype)
                 x = x + noise_scale * eps
-            energy = energy_fn(x).reshape(x.shape[0])
-            (grad,) = torch.autograd.grad(energy.sum(), x, create_graph=create_graph)
+            if analytic:
+                energy, grad = value_and_grad(x)
+                energy = energy.reshape(x.shape[0])
+            else:
+                energy = energy_fn(x).reshape(x.shape[0])
+                (grad,) = torch.autograd.grad(energy.sum(), x, create_graph=create_graph)
             x = x - step_size * grad
             if not create_graph:
                 x = x.detach()

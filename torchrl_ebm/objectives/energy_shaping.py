@@ -13,7 +13,7 @@ from torch.nn.utils import parametrize
 from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
 from torchrl.objectives import LossModule
 
-from torchrl_ebm.modules.energy import composed_energy
+from torchrl_ebm.modules.energy import analytic_grads_available, composed_energy, composed_value_and_grad
 from torchrl_ebm.modules.refine import refine
 
 __all__ = ["EnergyShapingLoss"]
@@ -69,6 +69,12 @@ class EnergyShapingLoss(LossModule):
         replay_capacity: size of the persistent candidate buffer (0: off).
         contrastive_coef: weight of the optional contrastive term (0: off).
         energy_reg_coef: weight of the optional energy regulariser (0: off).
+        analytic_gradient: take the refinement's ``grad_x E`` from the energy's written-out chain
+            rule when it has one (:meth:`~torchrl_ebm.modules.TransitionEnergy.energy_and_input_grads`):
+            the same iterates and parameter gradients as autograd's (to ~1e-7), with a first-order
+            backward instead of a double backward. Other energies use autograd either way.
+        compile_gradient: with ``analytic_gradient``, run that gradient through ``torch.compile``
+            (fused elementwise kernels; one compilation per batch shape, so a one-off delay).
 
     Reads ``latent``, ``target_latent``, ``goal_latent`` (rename with :meth:`set_keys`). Returns
     ``loss_refine`` (+ ``loss_contrastive``, ``loss_energy_reg`` when on) and ``ebm/*`` diagnostics
@@ -113,6 +119,8 @@ class EnergyShapingLoss(LossModule):
         replay_capacity: int = 4096,
         contrastive_coef: float = 0.0,
         energy_reg_coef: float = 0.0,
+        analytic_gradient: bool = True,
+        compile_gradient: bool = False,
     ):
         super().__init__()
         if loss_on not in ("all", "final"):
@@ -135,6 +143,8 @@ class EnergyShapingLoss(LossModule):
         self.replay_fraction = float(replay_fraction)
         self.contrastive_coef = float(contrastive_coef)
         self.energy_reg_coef = float(energy_reg_coef)
+        self.analytic_gradient = bool(analytic_gradient)
+        self.compile_gradient = bool(compile_gradient)
         self.replay_buffer = (
             ReplayBuffer(storage=LazyTensorStorage(int(replay_capacity)), sampler=SamplerWithoutReplacement())
             if replay_fraction > 0 and replay_capacity > 0
@@ -158,6 +168,20 @@ class EnergyShapingLoss(LossModule):
         if self.composed_in_training:
             return lambda x: composed_energy(self.energy_network, z_t, x, z_goal)
         return lambda x: self.energy_network(z_t, x)
+
+    def value_and_grad_fn(self, z_t: torch.Tensor, z_goal: torch.Tensor):
+        """``x -> (energy, grad_x)`` of :meth:`energy_fn`, analytic; None when autograd is used."""
+        energy = self.energy_network
+        if not (self.analytic_gradient and analytic_grads_available(energy)):
+            return None
+        compiled = self.compile_gradient
+        if self.composed_in_training:
+            return composed_value_and_grad(energy, z_t, z_goal, compiled=compiled)
+
+        def one_step(x):
+            e, _, g_next = energy.energy_and_input_grads(z_t, x, compiled=compiled)
+            return e, g_next
+        return one_step
 
     def _with_replay(self, z_t, z_target, z_goal, x0):
         """Append replayed rows (their own context, their stored final candidate as the start)."""
@@ -184,7 +208,8 @@ class EnergyShapingLoss(LossModule):
         noise = float(torch.rand(()).item()) * self.langevin_noise
         with parametrize.cached():  # spectral-norm weights computed once per forward
             result = refine(self.energy_fn(z_t, z_goal), x0, steps=steps, step_size=self.alpha * scale,
-                            noise_scale=noise, create_graph=True, detach_between_steps=self.detach_between_steps)
+                            noise_scale=noise, create_graph=True, detach_between_steps=self.detach_between_steps,
+                            value_and_grad=self.value_and_grad_fn(z_t, z_goal))
             errors = ((result.iterates[1:] - z_target) ** 2).sum(-1)  # [I, B']
             loss_refine = errors.mean() if self.loss_on == "all" else errors[-1].mean()
             out = {"loss_refine": loss_refine}

@@ -7,7 +7,7 @@ from tensordict.utils import NestedKey
 from torch import nn
 from torch.nn.utils import parametrize
 
-from torchrl_ebm.modules.energy import composed_energy
+from torchrl_ebm.modules.energy import composed_energy, composed_value_and_grad
 from torchrl_ebm.modules.hilbert import HilbertEncoder
 from torchrl_ebm.modules.refine import refine
 from torchrl_ebm.planning.hilp_policy import unit_direction
@@ -20,7 +20,7 @@ class LatentPlanner(nn.Module):
 
     ``z_t = phi(s)``, ``z_g = phi(goal)`` (encoder member 0); ``subgoal_latent`` is the result of
     ``steps`` refinement steps of size ``step_size`` from ``z_t`` on ``E(z_t, x) + E(x, z_g)``
-    (no noise, no graph kept); ``skill = (x - z_t) / ||x - z_t||``. With ``goal_radius``, a goal
+    (no noise, no graph kept; the energy's analytic gradient when it has one); ``skill = (x - z_t) / ||x - z_t||``. With ``goal_radius``, a goal
     within that latent distance of ``z_t`` is used as the subgoal itself (as the training targets
     are capped at a goal nearer than k steps).
     """
@@ -44,7 +44,8 @@ class LatentPlanner(nn.Module):
         z_t2, z_g2 = z_t.reshape(-1, shape[-1]), z_g.reshape(-1, shape[-1])
         with parametrize.cached():
             result = refine(lambda x: composed_energy(self.energy, z_t2, x, z_g2), z_t2,
-                            steps=self.steps if steps is None else steps, step_size=self.step_size)
+                            steps=self.steps if steps is None else steps, step_size=self.step_size,
+                            value_and_grad=composed_value_and_grad(self.energy, z_t2, z_g2))
         return result.final.reshape(shape)
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor):
