@@ -172,9 +172,10 @@ def bench_seed_stack(size: DictConfig, cfg: DictConfig) -> dict:
 
 
 def bench_ebm(size: DictConfig, cfg: DictConfig, precision: str = "float32") -> dict:
-    """The energy-shaping update as train_ebm runs it (3 refinement steps, ``train.precision=precision``)."""
+    """The energy-shaping update as train_ebm runs it (3 refinement steps, ``train.precision=precision``,
+    ``train.compile=cfg.ebm_compile``; the warm-up steps include the compilation)."""
     energy = TransitionEnergy(32, num_cells=tuple(size.energy_hidden))
-    loss = EnergyShapingLoss(energy, min_steps=3, max_steps=3)
+    loss = EnergyShapingLoss(energy, min_steps=3, max_steps=3, compile_gradient=bool(cfg.ebm_compile))
     opt = torch.optim.Adam(loss.parameters(), lr=3e-4, fused=True)
     b = int(size.batch_size)
     batch = TensorDict(latent=torch.randn(b, 32), target_latent=torch.randn(b, 32), goal_latent=torch.randn(b, 32),
@@ -189,7 +190,7 @@ def bench_ebm(size: DictConfig, cfg: DictConfig, precision: str = "float32") -> 
         opt.step()
 
     rate, flops = _measure(step, cfg.warmup_steps, cfg.timed_steps, cfg.timed_rounds)
-    return {"steps_per_second": rate, "flops_per_step": flops}
+    return {"steps_per_second": rate, "flops_per_step": flops, "compiled": bool(cfg.ebm_compile)}
 
 
 def bench_planner(size: DictConfig, cfg: DictConfig) -> dict:

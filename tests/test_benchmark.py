@@ -21,7 +21,7 @@ def test_benchmark_runs_at_tiny_size():
     with initialize_config_dir(config_dir=str(RECIPES / "config"), version_base="1.3"):
         cfg = compose("benchmark", overrides=["sizes=[tiny]", "timed_steps=2", "warmup_steps=1", "planner_repeats=2",
                                               "eval_episodes_per_task=1", "eval_max_steps=5", "eval_single_episodes=1", "seed_stack_seeds=2",
-                                              "seed_stack_sizes=[tiny]"])
+                                              "seed_stack_sizes=[tiny]", "ebm_compile=false"])
     res = run_benchmark(cfg)
     tiny = res["sizes"]["tiny"]
     assert tiny["hilp"]["steps_per_second"] > 0 and tiny["hilp"]["flops_per_step"] > 0

@@ -14,6 +14,7 @@ eval_max_steps: 1000
 seed_stack_seeds: 5           # HILP with S seeds in one vmapped update (SeedStack) vs S separate updates
 seed_stack_sizes: [cpu]
 threads: null                # torch threads (null: torch's default)
+ebm_compile: true             # the energy loss as train_ebm runs it by default (train.compile=true)
 precisions: [float32, bfloat16]   # train.precision values to time each loss at (HILP, energy shaping)
 # The reference JAX agents' steps/s on this kind of 2-core CPU (OGBench code, pointmaze-medium-navigate)
 # for the comparable agent: GCIQL for HILP's (heavier) update, CRL for the contrastive-style energy loss.
