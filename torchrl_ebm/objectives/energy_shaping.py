@@ -29,7 +29,8 @@ class EnergyShapingLoss(LossModule):
 
         x_{i+1} = x_i' - alpha_b * grad_x [E(z_t, x_i') + E(x_i', z_goal)],  x_i' = x_i + sigma * eps_i
 
-    back-propagating through the refinement (second order). The loss is
+    back-propagating through the refinement (second order in E: ``grad_x E`` is differentiated in
+    the parameters; see ``analytic_gradient``). The loss is
 
         loss_refine = mean_i ||x_i - z_target||^2          (``loss_on="all"``, i = 1..I)
                     = ||x_I - z_target||^2                  (``loss_on="final"``)
