@@ -116,7 +116,8 @@ class TransitionEnergy(nn.Module):
     @property
     def has_input_grads(self) -> bool:
         """Whether :meth:`energy_and_input_grads` is available (the activation's derivative is known)."""
-        return all(type(m) in _ACTIVATION_DERIVATIVES for m in self.net if not isinstance(m, nn.Linear))
+        activations = [m for m in self.net if not isinstance(m, nn.Linear)]
+        return bool(activations) and all(type(m) in _ACTIVATION_DERIVATIVES for m in activations)
 
     def energy_and_input_grads(self, z: torch.Tensor, z_next: torch.Tensor, *, compiled: bool = False
                                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
