@@ -93,6 +93,22 @@ def test_compiled_gradient_equals_eager():
         torch.testing.assert_close(a, b, atol=1e-6, rtol=1e-5)
 
 
+def test_a_failing_compiler_names_the_switch(monkeypatch):
+    import torch._inductor.exc
+
+    import torchrl_ebm.modules.energy as energy_module
+
+    def broken_compile(fn, **kwargs):
+        def run(*args):
+            raise torch._inductor.exc.InvalidCxxCompiler()
+        return run
+    monkeypatch.setattr(energy_module, "_COMPILED", None)
+    monkeypatch.setattr(torch, "compile", broken_compile)
+    energy = TransitionEnergy(4, num_cells=(8,))
+    with pytest.raises(RuntimeError, match="train.compile=false"):
+        composed_energy_and_grad(energy, torch.zeros(2, 4), torch.ones(2, 4), torch.ones(2, 4), compiled=True)
+
+
 def test_planning_builds_no_graph_and_matches_autograd():
     torch.manual_seed(6)
     energy = TransitionEnergy(4, num_cells=(16,)).eval()

@@ -5,6 +5,8 @@ import warnings
 from collections.abc import Sequence
 
 import torch
+import torch._dynamo.exc
+import torch._inductor.exc
 from tensordict import TensorDict  # noqa: F401  (doctest)
 from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey
@@ -49,6 +51,8 @@ def _energy_and_input_grads(weights: list[torch.Tensor], biases: list[torch.Tens
 
 
 _COMPILED = None
+_COMPILE_ERRORS = (torch._dynamo.exc.BackendCompilerFailed, torch._inductor.exc.InductorError,
+                   torch._inductor.exc.InvalidCxxCompiler, torch._inductor.exc.CppCompileError)
 
 
 def _compiled_energy_and_input_grads():
@@ -59,7 +63,14 @@ def _compiled_energy_and_input_grads():
         def call(*args):
             with warnings.catch_warnings():  # dynamo reads .grad of the (non-leaf) spectral-norm weights
                 warnings.filterwarnings("ignore", message="The .grad attribute of a Tensor that is not a leaf")
-                return compiled(*args)
+                try:
+                    return compiled(*args)
+                except _COMPILE_ERRORS as err:
+                    raise RuntimeError(
+                        f"torch.compile of the energy's input gradient failed ({type(err).__name__}: "
+                        f"{str(err).splitlines()[0] if str(err) else ''}); run eagerly with train.compile=false "
+                        f"(EnergyShapingLoss(compile_gradient=False)): the same numbers, slower"
+                    ) from err
         _COMPILED = call
     return _COMPILED
 
