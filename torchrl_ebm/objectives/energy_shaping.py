@@ -19,6 +19,10 @@ from torchrl_ebm.modules.refine import refine
 __all__ = ["EnergyShapingLoss"]
 
 
+def _device_of(module: nn.Module) -> torch.device:
+    return next(iter(module.parameters()), torch.empty(0)).device
+
+
 class EnergyShapingLoss(LossModule):
     """Shapes an energy into a convex-like basin around the target latent (EBT System-2 training).
 
@@ -41,7 +45,8 @@ class EnergyShapingLoss(LossModule):
     is learnable (clamped >= 1e-4, as EBT). A FIFO replay buffer (a torchrl ``ReplayBuffer``) of
     earlier rows with their final refined candidates adds ``replay_fraction * B`` rows per
     batch that start from those stored candidates (EBT's ``CausalReplayBuffer``: rows appended,
-    trained like fresh rows).
+    trained like fresh rows); it lives on the energy network's device at construction (build the
+    loss after moving the network: no host copy per step on a GPU).
 
     Optional terms (off by default): ``contrastive_coef`` * softplus(E_data - E_neg), a logistic
     contrastive loss with data pairs ``E(z_t, z_target)`` low and the detached final candidates
@@ -147,7 +152,8 @@ class EnergyShapingLoss(LossModule):
         self.analytic_gradient = bool(analytic_gradient)
         self.compile_gradient = bool(compile_gradient)
         self.replay_buffer = (
-            ReplayBuffer(storage=LazyTensorStorage(int(replay_capacity)), sampler=SamplerWithoutReplacement())
+            ReplayBuffer(storage=LazyTensorStorage(int(replay_capacity), device=_device_of(energy_network)),
+                         sampler=SamplerWithoutReplacement())
             if replay_fraction > 0 and replay_capacity > 0
             else None
         )
@@ -230,7 +236,7 @@ class EnergyShapingLoss(LossModule):
             fresh = slice(0, b)
             self.replay_buffer.extend(TensorDict({
                 "z_t": z_t[fresh], "z_target": z_target[fresh], "z_goal": z_goal[fresh], "candidate": final[fresh],
-            }, batch_size=[b]).cpu())
+            }, batch_size=[b]))  # the storage moves rows to its device (no copy when it is the latents')
 
         move, wanted = final - z_t, z_target - z_t
         cosine = (move * wanted).sum(-1) / (move.norm(dim=-1) * wanted.norm(dim=-1)).clamp_min(1e-8)
