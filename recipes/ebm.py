@@ -241,6 +241,9 @@ def train_ebm(cfg: DictConfig, run_dir: str | Path, *, progress: bool = True) ->
         return val.pop()
 
     logger = make_logger(cfg, run_dir)
+    if cfg.train.compile and energy.has_input_grads:
+        print("train.compile=true: the energy gradient is compiled during the first steps (about 20 s on 2 CPU "
+              "cores with an empty inductor cache); train.compile=false runs it eagerly")
     start_time = time.perf_counter()
     step, stopped = training_loop(
         step=step, total_steps=int(cfg.train.steps), sample=lambda: train_rb.sample().to(device, non_blocking=True),
