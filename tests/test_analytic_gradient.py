@@ -50,7 +50,7 @@ def test_unknown_activation_falls_back_to_autograd():
     energy = TransitionEnergy(3, num_cells=(8,), activation=nn.ReLU)
     assert not energy.has_input_grads and composed_value_and_grad(energy, torch.zeros(2, 3), torch.ones(2, 3)) is None
     assert not TransitionEnergy(3, num_cells=()).has_input_grads  # a single linear layer: no hidden activation
-    with pytest.raises(NotImplementedError, match="analytic input gradient"):
+    with pytest.raises(ValueError, match="no analytic input gradient for activations \\['ReLU'\\]"):
         energy.energy_and_input_grads(torch.zeros(2, 3), torch.ones(2, 3))
 
 

@@ -120,6 +120,9 @@ class TransitionEnergy(nn.Module):
             layer_class=_spectral_linear,
             layer_kwargs=[{} for _ in num_cells] + [{"full_precision": True}],
         )
+        # the layer structure is fixed here: the analytic gradient's per-call bookkeeping is done once
+        self._linears = [m for m in self.net if isinstance(m, nn.Linear)]
+        self._activations = tuple(type(m) for m in self.net if not isinstance(m, nn.Linear))
 
     def forward(self, z: torch.Tensor, z_next: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([z, z_next, z_next - z], -1)).squeeze(-1)
@@ -127,8 +130,7 @@ class TransitionEnergy(nn.Module):
     @property
     def has_input_grads(self) -> bool:
         """Whether :meth:`energy_and_input_grads` is available (the activation's derivative is known)."""
-        activations = [m for m in self.net if not isinstance(m, nn.Linear)]
-        return bool(activations) and all(type(m) in _ACTIVATION_DERIVATIVES for m in activations)
+        return bool(self._activations) and all(a in _ACTIVATION_DERIVATIVES for a in self._activations)
 
     def energy_and_input_grads(self, z: torch.Tensor, z_next: torch.Tensor, *, compiled: bool = False
                                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -141,11 +143,15 @@ class TransitionEnergy(nn.Module):
         one compilation per input shape).
         """
         if not self.has_input_grads:
-            raise NotImplementedError(f"no analytic input gradient for the activations of {self.net}")
-        linears = [m for m in self.net if isinstance(m, nn.Linear)]
-        kinds = tuple(type(m).__name__ for m in self.net if not isinstance(m, nn.Linear))
+            raise ValueError(
+                f"TransitionEnergy has no analytic input gradient for activations "
+                f"{[a.__name__ for a in self._activations]} (supported: "
+                f"{sorted(a.__name__ for a in _ACTIVATION_DERIVATIVES)}, at least one hidden layer); "
+                f"use autograd, as composed_value_and_grad does by returning None"
+            )
         fn = _compiled_energy_and_input_grads() if compiled else _energy_and_input_grads
-        return fn([m.weight for m in linears], [m.bias for m in linears], kinds, z, z_next)
+        return fn([m.weight for m in self._linears], [m.bias for m in self._linears],
+                  tuple(a.__name__ for a in self._activations), z, z_next)
 
     def as_module(
         self, in_keys: Sequence[NestedKey] = ("latent", "subgoal_latent"), out_key: NestedKey = "energy"

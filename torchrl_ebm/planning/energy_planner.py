@@ -20,9 +20,10 @@ class LatentPlanner(nn.Module):
 
     ``z_t = phi(s)``, ``z_g = phi(goal)`` (encoder member 0); ``subgoal_latent`` is the result of
     ``steps`` refinement steps of size ``step_size`` from ``z_t`` on ``E(z_t, x) + E(x, z_g)``
-    (no noise, no graph kept; the energy's analytic gradient when it has one); ``skill = (x - z_t) / ||x - z_t||``. With ``goal_radius``, a goal
-    within that latent distance of ``z_t`` is used as the subgoal itself (as the training targets
-    are capped at a goal nearer than k steps).
+    (no noise, no graph kept; the energy's analytic gradient when it has one);
+    ``skill = (x - z_t) / ||x - z_t||``. With ``goal_radius``, a goal within that latent distance
+    of ``z_t`` is used as the subgoal itself (as the training targets are capped at a goal nearer
+    than k steps).
     """
 
     def __init__(self, encoder: HilbertEncoder, energy: nn.Module, *, steps: int = 3, step_size: float = 1.0,
