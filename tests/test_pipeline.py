@@ -1,67 +1,110 @@
-"""The smoke pipeline end to end: every artifact exists and parses; a re-run skips finished stages."""
+"""The smoke pipeline end to end: every artifact exists and parses, the numbers are those recorded before the
+agents refactor, a re-run skips finished stages, finished stages are never reused on other inputs."""
+import glob
 import json
-import sys
+import math
 from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
+import torch
 
-RECIPES = Path(__file__).resolve().parents[1] / "recipes"
-sys.path.insert(0, str(RECIPES))
+from torchrl_ebm.errors import OGBenchInputError
+from torchrl_ebm.trainers.pipeline import agent_chain, run_pipeline
 
-from pipeline import run_pipeline  # noqa: E402
-
-from torchrl_ebm.errors import OGBenchInputError  # noqa: E402
+REFERENCE = Path(__file__).parent / "data" / "pipeline_smoke_reference.json"
 
 
-def test_smoke_pipeline(tmp_path):
-    with initialize_config_dir(config_dir=str(RECIPES / "config"), version_base="1.3"):
-        cfg = compose("pipeline_smoke", overrides=[f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}"])
-        results = run_pipeline(cfg, tmp_path / "run", progress=False)
-        run = tmp_path / "run"
-        saved = json.loads((run / "results.json").read_text())
-        assert saved == json.loads(json.dumps(results))
-        assert set(saved["evaluation"]) == {"ebm", "hilp"}
-        for method in ("ebm", "hilp"):
-            assert set(saved["evaluation"][method]["per_task"]) == {f"task{k}" for k in range(1, 6)}
-        report = (run / "report.md").read_text()
-        assert "| EBM planner |" in report and "| HILP |" in report
-        for name in ("energy_landscape", "latent_plan", "latent_distance", "hilp_curves", "ebm_curves"):
-            png = run / "figures" / f"{name}.png"
-            assert png.read_bytes()[:4] == b"\x89PNG" and f"figures/{name}.png" in report
-        assert (run / "hilp" / "hilp_model.pt").exists() and (run / "ebm" / "ebm_model.pt").exists()
-        # a second run finds every stage finished and only redraws the figures and the report
-        mtime = (run / "ebm" / "ebm_model.pt").stat().st_mtime_ns
-        again = run_pipeline(cfg, run, progress=False)
-        assert (run / "ebm" / "ebm_model.pt").stat().st_mtime_ns == mtime
-        assert again["wall_seconds"]["hilp"] < 1.0 and again["wall_seconds"]["ebm"] < 1.0
-        assert saved["size"] == "tiny" and saved["config"]["hilp"]["train"]["steps"] == 20
-        # a finished stage is not silently reused under another config
-        changed = compose("pipeline_smoke", overrides=[f"data_dir={tmp_path / 'data'}",
-                                                       f"cache_dir={tmp_path / 'cache'}", "size.batch_size=32"])
-        assert changed.size.batch_size == 32
-        with pytest.raises(OGBenchInputError, match="different config"):
-            run_pipeline(changed, run, progress=False)
-        # an energy model is never reused on top of a retrained HILP model
-        (run / "hilp" / "hilp_model.pt").unlink()
-        with pytest.raises(OGBenchInputError, match="previous HILP model"):
-            run_pipeline(cfg, run, progress=False)
+def _fingerprints_match(reference: dict, state: dict, prefix: str, what: str) -> None:
+    """Each recorded tensor's sum and norm (float64) against the tensor under ``prefix + name``."""
+    for name, (total, norm, first) in reference.items():
+        t = state[prefix + name].double()
+        assert t.sum().item() == pytest.approx(total, rel=1e-4, abs=1e-6), f"{what}: {name}"
+        assert t.norm().item() == pytest.approx(norm, rel=1e-4, abs=1e-6), f"{what}: {name}"
+        assert t.flatten()[:3].tolist() == pytest.approx(first, rel=1e-3, abs=1e-5), f"{what}: {name}"
 
 
-def test_pipeline_config_overrides_size_steps_and_sweep_layout():
-    with initialize_config_dir(config_dir=str(RECIPES / "config"), version_base="1.3"):
-        cfg = compose("pipeline", overrides=["size=paper", 'hilp_overrides=["train.steps=7"]'],
-                      return_hydra_config=True)
-        assert cfg.size.name == "paper" and cfg.size.pipeline_hilp_steps == 1_000_000
-        assert list(cfg.hilp_overrides) == ["train.steps=7"]
-        assert cfg.hydra.sweep.dir == "outputs/pipeline"
-        default = compose("pipeline")
-        assert default.size.name == "cpu" and default.size.pipeline_hilp_steps == 30000 and default.data_seed == 0
+def _checkpoint_state(stage_dir: Path) -> dict:
+    (path,) = glob.glob(str(stage_dir / "checkpoints" / "last" / "components" / "*-agent" / "state.pt"))
+    return torch.load(path, weights_only=True)
+
+
+def test_smoke_pipeline_reproduces_the_pre_refactor_numbers(tmp_path, compose_cfg, compose_train):
+    cfg = compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}"])
+    results = run_pipeline(cfg, tmp_path / "run", compose_stage=compose_train, progress=False)
+    run = tmp_path / "run"
+    saved = json.loads((run / "results.json").read_text())
+    assert saved == json.loads(json.dumps(results))
+    assert set(saved["evaluation"]) == {"ebm", "hilp"} and saved["stages"] == ["hilp", "ebm"]
+    for method in ("ebm", "hilp"):
+        assert set(saved["evaluation"][method]["per_task"]) == {f"task{k}" for k in range(1, 6)}
+    report = (run / "report.md").read_text()
+    assert "| EBM planner |" in report and "| HILP |" in report
+    for name in ("energy_landscape", "latent_plan", "latent_distance", "hilp_curves", "ebm_curves"):
+        png = run / "figures" / f"{name}.png"
+        assert png.read_bytes()[:4] == b"\x89PNG" and f"figures/{name}.png" in report
+
+    # Behaviour unchanged by the agents refactor: tests/data/pipeline_smoke_reference.json holds the same
+    # run's numbers as written by the recipes before it (commit 47e0c8c: recipes/hilp.py, recipes/ebm.py)
+    # -- model and checkpoint tensors (sum, norm, first values), alpha, the k-step radius, success
+    # rates and episode lengths, the Spearman correlation and the basin statistics.
+    ref = json.loads(REFERENCE.read_text())
+    hilp = torch.load(run / "hilp" / "hilp_model.pt", weights_only=False)
+    ebm = torch.load(run / "ebm" / "ebm_model.pt", weights_only=False)
+    assert hilp["agent"] == "hilp" and ebm["agent"] == "ebm" and ebm["config"]["target_offset"] == 25
+    _fingerprints_match(ref["hilp_model"]["encoder"], hilp["state_dict"], "encoder.", "HILP encoder")
+    _fingerprints_match(ref["hilp_model"]["actor"], hilp["state_dict"], "actor.", "HILP actor")
+    _fingerprints_match(ref["ebm_model"]["energy"], ebm["state_dict"], "energy.", "energy")
+    hilp_last, ebm_last = _checkpoint_state(run / "hilp"), _checkpoint_state(run / "ebm")
+    _fingerprints_match(ref["hilp_last"]["hilbert_loss"], hilp_last, "hilbert_loss.", "Hilbert loss")
+    _fingerprints_match(ref["hilp_last"]["skill_loss"], hilp_last, "skill_loss.", "skill loss")
+    _fingerprints_match(ref["ebm_last"]["loss"], ebm_last, "loss_module.", "energy loss")
+    alpha = math.exp(ebm["state_dict"]["loss_module.log_alpha"].item())
+    assert alpha == pytest.approx(ref["ebm_model"]["alpha"], rel=1e-5)
+    assert ebm["extras"]["target_radius"] == pytest.approx(ref["ebm_model"]["target_radius"], rel=1e-5)
+    for method in ("ebm", "hilp"):
+        for key in ("per_task", "overall", "episode_lengths"):
+            assert saved["evaluation"][method][key] == ref["evaluation"][method][key], (method, key)
+    assert saved["latent_maze_spearman"] == pytest.approx(ref["latent_maze_spearman"], abs=1e-4)
+    assert saved["planner"] == pytest.approx(ref["planner"], rel=1e-5)
+    for got, want in zip(saved["basin"], ref["basin"], strict=True):
+        assert got == pytest.approx(want, rel=1e-4, abs=1e-6)
+
+    # a second run finds every stage finished and only redraws the figures and the report
+    mtime = (run / "ebm" / "ebm_model.pt").stat().st_mtime_ns
+    again = run_pipeline(cfg, run, compose_stage=compose_train, progress=False)
+    assert (run / "ebm" / "ebm_model.pt").stat().st_mtime_ns == mtime
+    assert again["wall_seconds"]["hilp"] < 1.0 and again["wall_seconds"]["ebm"] < 1.0
+    assert saved["size"] == "tiny" and saved["config"]["hilp"]["train"]["steps"] == 20
+    # a finished stage is not silently reused under another config
+    changed = compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}",
+                                             "size.batch_size=32"])
+    assert changed.size.batch_size == 32
+    with pytest.raises(OGBenchInputError, match="different config"):
+        run_pipeline(changed, run, compose_stage=compose_train, progress=False)
+    # nor on another HILP model than the one it was trained on
+    hilp_file = run / "hilp" / "hilp_model.pt"
+    blob = torch.load(hilp_file, weights_only=False)
+    blob["step"] += 1
+    torch.save(blob, hilp_file)
+    with pytest.raises(OGBenchInputError, match="another hilp model"):
+        run_pipeline(cfg, run, compose_stage=compose_train, progress=False)
+    # an energy model is never reused on top of a retrained HILP model
+    hilp_file.unlink()
+    with pytest.raises(OGBenchInputError, match="previous hilp model"):
+        run_pipeline(cfg, run, compose_stage=compose_train, progress=False)
+
+
+def test_pipeline_config_overrides_size_steps_and_sweep_layout(compose_cfg):
+    cfg = compose_cfg("pipeline", ["size=paper", 'overrides.hilp=["train.steps=7"]'])
+    assert cfg.size.name == "paper" and list(cfg.stage_defaults.hilp) == ["train.steps=1000000"]
+    assert list(cfg.overrides.hilp) == ["train.steps=7"] and cfg.agent == "ebm"
+    default = compose_cfg("pipeline", [])
+    assert default.size.name == "cpu" and default.size.pipeline_hilp_steps == 30000 and default.data_seed == 0
+    assert agent_chain("ebm") == ["hilp", "ebm"] and agent_chain("hilp") == ["hilp"]
 
 
 def test_unavailable_device_is_a_clear_error():
-    import torch
-    from common import resolve_device
+    from torchrl_ebm.trainers import resolve_device
 
     assert resolve_device("cpu") == torch.device("cpu")
     with pytest.raises(OGBenchInputError, match="not a torch device"):

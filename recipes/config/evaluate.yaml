@@ -1,25 +1,22 @@
 # Evaluate a trained agent with the OGBench protocol (5 tasks x N episodes, deterministic actions).
 #   python recipes/evaluate.py checkpoint=outputs/hilp/pointmaze-medium-navigate/cpu/seed0/hilp_model.pt
-checkpoint: ???          # a hilp_model.pt written by train_hilp.py
-policy: hilp             # hilp | hilp_plan (HILP's midpoint planning) | ebm (energy planner)
-ebm_checkpoint: null     # policy=ebm: an ebm_model.pt written by train_ebm.py
+#   python recipes/evaluate.py checkpoint=<...>/ebm_model.pt 'agent_overrides=[planner.steps=3]'
+#   python recipes/evaluate.py checkpoint=<...>/hilp_model.pt 'init_ij=[1,1]' 'goal_ij=[6,6]'
+checkpoint: ???          # a <agent>_model.pt written by train.py (the agent is read from it)
+policy: null             # null: the agent's first method (hilp: hilp | hilp_plan; ebm: ebm | hilp)
+agent_overrides: []      # evaluation-time agent fields, e.g. planner.steps=3, eval.planning_states=20000
 task: null               # null: the checkpoint's task
 episodes_per_task: 50
 max_episode_steps: null  # null: the task's 1000
+init_ij: null            # a custom start cell [i, j] (with goal_ij) instead of the 5 evaluation tasks
+goal_ij: null
 seed: 0
 device: cpu              # cpu | cuda: where the policy runs (the simulation stays on the CPU)
+threads: null
 output: null             # null: eval_<policy>.json next to the checkpoint
-data:                    # dataset states for hilp_plan's candidate subgoals
+data:                    # dataset states (hilp_plan's candidate subgoals)
   data_dir: null
   cache_dir: null
-energy_planner:          # policy=ebm
-  steps: 1
-  step_size: null        # null: the learned alpha
-  goal_radius: auto      # auto: the checkpoint's k-step target radius (off for files without one); null: off
-planning:
-  states: 50000
-  knns: 50
-  recursions: 3
 
 hydra:
   run:

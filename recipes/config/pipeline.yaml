@@ -1,24 +1,30 @@
 # The main job: dataset -> HILP encoder + actor -> energy model -> evaluation -> report + figures.
 #   python recipes/pipeline.py                        (pointmaze-medium-navigate, cpu budget)
 #   python recipes/pipeline.py task=pointmaze-large-stitch seed=1
-#   python recipes/pipeline.py size=paper              (the published scale, for a GPU)
-#   python recipes/pipeline.py 'hilp_overrides=["train.steps=50000"]' 'ebm_overrides=["data.target_offset=5"]'
+#   python recipes/pipeline.py size=paper device=cuda   (the published scale, for a GPU)
+#   python recipes/pipeline.py 'overrides.hilp=["train.steps=50000"]' 'overrides.ebm=["agent.target_offset=5"]'
 #   python recipes/pipeline.py -m task=pointmaze-medium-navigate,pointmaze-medium-stitch seed=0,1,2
-# Stages with a finished artifact are skipped, so re-running after a crash continues.
+# Each stage is `recipes/train.py agent=<stage>` (config train.yaml) in <run>/<stage>; stages with a
+# finished model are skipped, so re-running after a crash continues.
 defaults:
   - size: cpu
   - _self_
 
+agent: ebm                # the final agent; the agents it builds on (ebm: hilp) are trained first
 task: pointmaze-medium-navigate
 seed: 0
-device: cpu               # cpu | cuda (passed to both training stages)
+device: cpu               # cpu | cuda (every stage)
+threads: null             # torch threads (null: torch's default)
 data_dir: null
 cache_dir: null
 data_seed: 0              # seed of a generated dataset (a property of the task, not of the run's seed)
-# HILP trains for size.pipeline_hilp_steps (cpu: 30k, to fit the 45-minute budget) without periodic
-# evaluation; these lists are appended after that, so they win:
-hilp_overrides: []        # any train_hilp.yaml override, e.g. "train.steps=50000"
-ebm_overrides: []         # any train_ebm.yaml override, e.g. "data.target_offset=5"
+# Per-stage train.yaml overrides, applied after the run's task/seed/size: the pipeline's own defaults
+# (HILP trains size.pipeline_hilp_steps, cpu: 30k, to fit the 45-minute budget), then yours, which win:
+stage_defaults:
+  hilp: ["train.steps=${size.pipeline_hilp_steps}"]
+overrides:
+  hilp: []                # e.g. "train.steps=50000"
+  ebm: []                 # e.g. "agent.target_offset=5"
 figures:
   states: 8000            # dataset states drawn in the landscape / distance maps
   plan_waypoints: 80

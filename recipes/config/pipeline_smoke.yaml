@@ -7,19 +7,20 @@ defaults:
 # a tiny dataset must never land where the full one is expected
 data_dir: outputs/pipeline_smoke/data
 cache_dir: outputs/pipeline_smoke/cache
-hilp_overrides:
-  - train.steps=20
-  - train.val_interval=10
-  - eval.episodes_per_task=1
-  - eval.max_episode_steps=30
-  - eval.correlation_states=500
-ebm_overrides:
-  - train.steps=20
-  - train.val_interval=10
-  - eval.episodes_per_task=1
-  - eval.max_episode_steps=30
-  - eval.basin_states=64
-  - train.compile=false     # compilation would take longer than these 20 steps
+overrides:
+  hilp:
+    - train.steps=20
+    - train.val_interval=10
+    - eval.episodes_per_task=1
+    - eval.max_episode_steps=30
+    - agent.eval.correlation_states=500
+  ebm:
+    - train.steps=20
+    - train.val_interval=10
+    - eval.episodes_per_task=1
+    - eval.max_episode_steps=30
+    - agent.eval.basin_states=64
+    - agent.compile=false     # compilation would take longer than these 20 steps
 generate:
   num_episodes: 10
   episode_length: 100

@@ -95,7 +95,8 @@ class ValueGuidedRelabel(TensorDictModuleBase):
             raise ValueError(f"p_random must be in [0, 1], got {p_random}")
         if radius <= 0:
             raise ValueError(f"radius must be > 0, got {radius}")
-        self.register_buffer("candidates", candidate_latents.detach())
+        # not persistent: the candidates are training data, drawn anew by whoever builds this module
+        self.register_buffer("candidates", candidate_latents.detach(), persistent=False)
         self.p_random, self.radius = float(p_random), float(radius)
         self.num_knns, self.max_recursions = int(num_knns), int(max_recursions)
         self.latent_key, self.goal_key, self.target_key = latent_key, goal_key, target_key

@@ -30,6 +30,8 @@ def evaluate_goal_policy(
     max_episode_steps: int | None = None,
     progress: bool = True,
     vectorized: bool = True,
+    init_ij: Sequence[int] | None = None,
+    goal_ij: Sequence[int] | None = None,
 ) -> dict:
     """Success rates of a goal-conditioned policy on a task's evaluation tasks (OGBench protocol).
 
@@ -50,6 +52,10 @@ def evaluate_goal_policy(
         progress: tqdm bar over env steps.
         vectorized: step all episodes in one :class:`~torchrl_ebm.envs.OGBenchVectorEnv` (default)
             or as a torchrl ``SerialEnv`` of wrapped envs (same episodes, slower).
+        init_ij: with ``goal_ij``, one custom task instead of ``task_ids``: ``episodes_per_task``
+            episodes from maze cell ``init_ij`` to cell ``goal_ij`` (reported as ``"custom"``;
+            run as a ``SerialEnv``).
+        goal_ij: the custom task's goal cell.
 
     Returns:
         ``{"per_task": {"task1": rate, ...}, "overall": mean over tasks, "episodes_per_task",
@@ -59,12 +65,16 @@ def evaluate_goal_policy(
     if episodes_per_task < 1:
         raise OGBenchInputError(f"episodes_per_task must be >= 1, got {episodes_per_task}")
     steps = task.eval_episode_length if max_episode_steps is None else int(max_episode_steps)
+    custom = init_ij is not None or goal_ij is not None
+    if custom:  # the env checks both cells (both given, free cells of this maze)
+        task_ids, cells = (0,), {"init_ij": init_ij, "goal_ij": goal_ij}
     worker_tasks = [int(k) for k in task_ids for _ in range(episodes_per_task)]
     device = module_device(policy)  # the env's tensordicts are created where the policy lives
-    if vectorized:
+    if vectorized and not custom:
         env = OGBenchVectorEnv(task, worker_tasks, seed=seed, max_episode_steps=steps, device=device)
     else:
-        env = make_task_batch_env(task, worker_tasks, seed=seed, max_episode_steps=steps, device=device)
+        env = make_task_batch_env(task, worker_tasks, seed=seed, max_episode_steps=steps, device=device,
+                                  **(cells if custom else {}))
     start = time.perf_counter()
     n = len(worker_tasks)
     finished = torch.zeros(n, dtype=torch.bool, device=device)
@@ -94,8 +104,9 @@ def evaluate_goal_policy(
     per_task, lengths = {}, {}
     for k in task_ids:
         mask = ids == int(k)
-        per_task[f"task{int(k)}"] = success[mask].float().mean().item()
-        lengths[f"task{int(k)}"] = length[mask].float().mean().item()
+        name = "custom" if custom else f"task{int(k)}"
+        per_task[name] = success[mask].float().mean().item()
+        lengths[name] = length[mask].float().mean().item()
     return {
         "per_task": per_task,
         "overall": sum(per_task.values()) / len(per_task),

@@ -82,6 +82,15 @@ class HilbertEncoder(nn.Module):
         """A TensorDictModule ``in_key -> out_key`` computing member ``member``'s latent (shares parameters)."""
         return TensorDictModule(_MemberEncoder(self, member), in_keys=[in_key], out_keys=[out_key])
 
+    def joint_latent_module(
+        self, in_keys: Sequence[NestedKey], out_keys: Sequence[NestedKey], member: int = 0
+    ) -> TensorDictModule:
+        """A TensorDictModule encoding several equally shaped observation keys in one encoder call
+        (one batched matmul chain instead of one per key), ``in_keys[i] -> out_keys[i]``."""
+        if len(in_keys) != len(out_keys):
+            raise ValueError(f"in_keys and out_keys differ in length: {list(in_keys)} vs {list(out_keys)}")
+        return TensorDictModule(_JointEncoder(self, member), in_keys=list(in_keys), out_keys=list(out_keys))
+
 
 class _MemberEncoder(nn.Module):
     def __init__(self, encoder: HilbertEncoder, member: int):
@@ -91,3 +100,8 @@ class _MemberEncoder(nn.Module):
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         return self.encoder.encode(observation, self.member)
+
+
+class _JointEncoder(_MemberEncoder):
+    def forward(self, *observations: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        return self.encoder.encode(torch.cat(observations), self.member).split(observations[0].shape[0])

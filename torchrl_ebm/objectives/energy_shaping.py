@@ -161,6 +161,14 @@ class EnergyShapingLoss(LossModule):
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         pass
 
+    def get_extra_state(self) -> dict:
+        """The candidate replay buffer's contents travel with the loss's ``state_dict``."""
+        return {"replay": self.replay_buffer.state_dict() if self.replay_buffer is not None else None}
+
+    def set_extra_state(self, state: dict) -> None:
+        if state.get("replay") is not None and self.replay_buffer is not None:
+            self.replay_buffer.load_state_dict(state["replay"])
+
     @property
     def in_keys(self):
         k = self.tensor_keys

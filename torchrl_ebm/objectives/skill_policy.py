@@ -52,9 +52,13 @@ class SkillPolicyLoss(LossModule):
         temperature: AWR inverse temperature beta (HILP: 10).
         max_weight: AWR weight cap (HILP: 100).
         discount: gamma (HILP: 0.99).
+        skills: ``"sample"`` (default): draw fresh unit skills for every batch, whatever the batch
+            holds under ``skill`` (data collected by a planner or the HILP policy carries its own
+            skills, which must not change the objective); ``"from_batch"``: train on the batch's
+            ``skill`` (drawn by the caller, e.g. per seed outside a vmapped update), an error if absent.
 
-    Reads ``observation``, ``("next", "observation")``, ``action`` and, if present, ``skill`` (the
-    skills to train on; drawn uniformly on the sphere here otherwise). Returns ``loss_value``,
+    Reads ``observation``, ``("next", "observation")``, ``action`` (and ``skill`` with
+    ``skills="from_batch"``). Returns ``loss_value``,
     ``loss_qvalue``, ``loss_actor`` and ``skill/*`` diagnostics.
 
     Examples:
@@ -117,10 +121,14 @@ class SkillPolicyLoss(LossModule):
         temperature: float = 10.0,
         max_weight: float = 100.0,
         discount: float = 0.99,
+        skills: str = "sample",
     ):
         super().__init__()
         if not 0.0 < expectile < 1.0:
             raise ValueError(f"expectile must be in (0, 1), got {expectile}")
+        if skills not in ("sample", "from_batch"):
+            raise ValueError(f"skills must be 'sample' or 'from_batch', got {skills!r}")
+        self.skills = skills
         self.convert_to_functional(actor_network, "actor_network")
         self.convert_to_functional(qvalue_network, "qvalue_network", create_target_params=True)
         self.convert_to_functional(value_network, "value_network")
@@ -163,8 +171,11 @@ class SkillPolicyLoss(LossModule):
             tensordict.get(("next", k.observation)),
             tensordict.get(k.action),
         )
-        skill = tensordict.get(k.skill, None)  # given (e.g. drawn per seed outside vmap) or drawn here
-        if skill is None:
+        if self.skills == "from_batch":
+            skill = tensordict.get(k.skill, None)
+            if skill is None:
+                raise KeyError(f"SkillPolicyLoss(skills='from_batch') needs the batch's {k.skill!r} key")
+        else:
             skill = sample_unit_skills(obs.shape[0], self.skill_dim, device=obs.device)
         with torch.no_grad():
             phi = self.encoder.encode(torch.cat([obs, next_obs]))

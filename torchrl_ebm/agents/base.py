@@ -1,0 +1,231 @@
+"""The agent interface: what an offline goal-conditioned agent defines, and what the trainer and recipes call."""
+from __future__ import annotations
+
+import functools
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torch import nn
+
+from torchrl_ebm.data import GoalConditionedReplayBuffer, GoalSampling, OGBenchExperienceReplay
+from torchrl_ebm.tasks import OGBenchTask, get_task
+
+__all__ = ["Agent", "OfflineData", "goal_sampling_from_config"]
+
+
+@dataclass
+class OfflineData:
+    """A task's dataset as an agent sees it: the training split (for candidate states, HILP-Plan's
+    subgoals, ...) and the goal-conditioned train / validation buffers built with the agent's goal
+    sampling. ``dataset`` is opened lazily (an evaluation that needs no dataset states never opens it).
+
+    Args:
+        task: the OGBench task.
+
+    Keyword Args:
+        data_dir: folder of the ``.npz`` files (default ``~/.ogbench/data``).
+        cache_dir: memmap cache folder (default ``~/.cache/torchrl/ogbench``).
+        generate_if_missing: collect the dataset locally when its files are absent.
+        buffers: ``(train, val)`` :class:`~torchrl_ebm.data.GoalConditionedReplayBuffer` (None for
+            evaluation only).
+    """
+
+    task: OGBenchTask
+    data_dir: str | None = None
+    cache_dir: str | None = None
+    generate_if_missing: bool = False
+    buffers: tuple[GoalConditionedReplayBuffer, GoalConditionedReplayBuffer] | None = field(default=None, repr=False)
+
+    def split(self, split: str) -> OGBenchExperienceReplay:
+        return OGBenchExperienceReplay(self.task.name, split=split, data_dir=self.data_dir, root=self.cache_dir,
+                                       generate_if_missing=self.generate_if_missing)
+
+    @functools.cached_property
+    def dataset(self) -> OGBenchExperienceReplay:
+        """The training split."""
+        return self.split("train")
+
+    @property
+    def train_buffer(self) -> GoalConditionedReplayBuffer:
+        return self._buffers()[0]
+
+    @property
+    def val_buffer(self) -> GoalConditionedReplayBuffer:
+        return self._buffers()[1]
+
+    def _buffers(self):
+        if self.buffers is None:
+            raise RuntimeError("this OfflineData was made for evaluation: it has no training buffers")
+        return self.buffers
+
+    @classmethod
+    def for_training(cls, task: OGBenchTask | str, *, batch_size: int, goal_sampling: dict, data_dir=None,
+                     cache_dir=None, generate_if_missing: bool = True) -> OfflineData:
+        """Opens the train and val splits and wraps each in a goal-conditioned buffer
+        (``goal_sampling``: :class:`~torchrl_ebm.data.GoalConditionedReplayBuffer` keyword arguments)."""
+        data = cls(get_task(task), data_dir, cache_dir, generate_if_missing)
+        val = data.split("val")
+        data.buffers = tuple(GoalConditionedReplayBuffer(storage=ds.storage, batch_size=batch_size, **goal_sampling)
+                             for ds in (data.dataset, val))
+        return data
+
+
+def goal_sampling_from_config(goals: DictConfig | dict | None) -> GoalSampling | None:
+    """A :class:`~torchrl_ebm.data.GoalSampling` from its config fields (None stays None)."""
+    if goals is None:
+        return None
+    return GoalSampling(**(OmegaConf.to_container(goals) if OmegaConf.is_config(goals) else dict(goals)))
+
+
+class Agent(nn.Module):
+    """An offline goal-conditioned agent: its networks, LossModules, optimizer, target updates,
+    goal sampling, evaluation policies and save format, built from one config.
+
+    A subclass is one file in ``torchrl_ebm/agents/`` (or any importable module) decorated with
+    :func:`~torchrl_ebm.agents.register_agent`; :class:`~torchrl_ebm.trainers.OfflineTrainer`
+    trains it, and the recipes find it by name. It defines:
+
+    - ``name`` and :meth:`default_config` (every field, one comment each; the recipes' config file
+      binds the size-dependent ones);
+    - ``__init__(config, task, *, data=None, device="cpu")``: builds the networks and losses
+      (``data`` is given when training: an agent may derive state from the dataset, e.g.
+      candidate latents; the trainer moves the agent to ``device`` afterwards);
+    - :meth:`goal_sampling`: which goals its buffers attach (value / actor goals, target offset);
+    - :meth:`prepare` (per-step random draws and frozen encodings, outside autocast and outside
+      a seed-stack's vmap) and :meth:`loss` (the ``loss_*`` terms and detached diagnostics);
+    - :meth:`make_optimizer`, :meth:`soft_update` and ``soft_update_before_optimizer_step``;
+    - :meth:`policies`: the evaluation policies, TensorDictModules reading ``observation`` and
+      ``goal`` and writing ``action``, by method name (``method_names`` labels them in tables);
+    - :meth:`evaluation_extras`: anything else its final evaluation reports.
+
+    Its ``state_dict`` is its save format (:func:`~torchrl_ebm.agents.save_agent` adds the name,
+    config and task). ``requires`` names the config fields that point at another agent's model
+    file (the energy model needs a trained HILP encoder and actor).
+    """
+
+    name: ClassVar[str] = ""
+    #: labels of the evaluation methods in tables and reports
+    method_names: ClassVar[dict[str, str]] = {}
+    #: ``{config field: agent name}`` of the trained agents this one builds on
+    requires: ClassVar[dict[str, str]] = {}
+    #: step the target networks before (HILP) or after (OGBench's agents) the optimizer
+    soft_update_before_optimizer_step: ClassVar[bool] = False
+    #: the loss draws no random numbers once :meth:`prepare` has run (several seeds can be vmapped)
+    stackable: ClassVar[bool] = False
+    #: config fields that only change evaluation (a run may be resumed with other values)
+    evaluation_fields: ClassVar[tuple[str, ...]] = ("eval",)
+    #: metrics shown in the progress bar
+    progress_metrics: ClassVar[dict[str, str]] = {}
+    #: logged scalars drawn as the agent's learning curves
+    curve_metrics: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, config: DictConfig, task: OGBenchTask | str, *, data: OfflineData | None = None,
+                 device: str | torch.device = "cpu"):
+        super().__init__()
+        self.config = config
+        self.task = get_task(task)
+        self.step = 0  # the training step of a loaded model
+
+    @classmethod
+    def from_saved(cls, config: DictConfig, task: str, extras: dict, device: str | torch.device = "cpu") -> Agent:
+        """An untrained agent of the saved one's structure (its ``state_dict`` is loaded next)."""
+        return cls(config, task, device=device)
+
+    @classmethod
+    def for_benchmark(cls, config: DictConfig, task: OGBenchTask | str, size: DictConfig) -> Agent:
+        """An untrained agent for timing its update on synthetic batches (no dataset, no model files)."""
+        return cls(config, task)
+
+    # --- config --------------------------------------------------------------------------
+    @classmethod
+    def default_config(cls) -> dict:
+        """Every config field with its default (a plain nested dict)."""
+        return {"name": cls.name}
+
+    @classmethod
+    def make_config(cls, overrides: dict | DictConfig | None = None) -> DictConfig:
+        """:meth:`default_config` with ``overrides`` merged in (unknown fields are refused)."""
+        from torchrl_ebm.agents.registry import merge_config
+
+        return merge_config(cls, overrides)
+
+    @classmethod
+    def goal_sampling(cls, config: DictConfig) -> dict[str, Any]:
+        """:class:`~torchrl_ebm.data.GoalConditionedReplayBuffer` keyword arguments for this agent."""
+        return {"value_goals": goal_sampling_from_config(config.get("value_goals")),
+                "actor_goals": goal_sampling_from_config(config.get("actor_goals"))}
+
+    @classmethod
+    def resolve_task(cls, config: DictConfig) -> str | None:
+        """The task an agent config implies when the run names none (e.g. that of a required model)."""
+        return None
+
+    # --- training ------------------------------------------------------------------------
+    def prepare(self, batch: TensorDictBase) -> TensorDictBase:
+        """Per-step work outside autocast and outside vmap: random draws, frozen encodings."""
+        return batch
+
+    def loss(self, batch: TensorDictBase) -> TensorDictBase:
+        """``loss_*`` terms (summed by the trainer) and detached diagnostics."""
+        raise NotImplementedError(f"{type(self).__name__} must define loss()")
+
+    def validation_loss(self, batch: TensorDictBase) -> TensorDictBase:
+        """The loss on a validation batch (no gradient is taken from it)."""
+        with torch.no_grad():
+            return self.loss(batch)
+
+    def make_optimizer(self, params=None) -> torch.optim.Optimizer:
+        """The optimizer over this agent's trainable parameters (or over ``params``, e.g. a seed stack's)."""
+        raise NotImplementedError(f"{type(self).__name__} must define make_optimizer()")
+
+    @property
+    def soft_update_tau(self) -> float | None:
+        """tau of the Polyak target update (None: no target networks)."""
+        return None
+
+    def soft_update(self) -> None:
+        """One Polyak step of every target network (torchrl ``SoftUpdate``)."""
+
+    # --- evaluation ----------------------------------------------------------------------
+    def policies(self, data: OfflineData, names: list[str] | None = None) -> Iterator[tuple[str, TensorDictModuleBase]]:
+        """``(method name, policy)`` pairs, built lazily in order (``names``: only these; default:
+        the config's ``eval.methods`` if any, else all)."""
+        raise NotImplementedError(f"{type(self).__name__} must define policies()")
+
+    def policy(self, name: str | None = None, data: OfflineData | None = None) -> TensorDictModuleBase:
+        """One evaluation policy (default: the first of :attr:`method_names`)."""
+        from torchrl_ebm.errors import OGBenchInputError
+
+        name = name or next(iter(self.method_names))
+        if name not in self.available_methods():
+            raise OGBenchInputError(f"agent {self.name!r} has no policy {name!r}: expected one of "
+                                    f"{self.available_methods()}")
+        return dict(self.policies(data if data is not None else OfflineData(self.task), [name]))[name]
+
+    def available_methods(self) -> list[str]:
+        return list(self.method_names)
+
+    def evaluation_extras(self, data: OfflineData, *, seed: int = 0) -> dict:
+        """Extra final-evaluation results (representation quality, basin statistics, ...)."""
+        return {}
+
+    def figures(self, observations: torch.Tensor, start: torch.Tensor, goal: torch.Tensor, layout,
+                settings: DictConfig) -> dict:
+        """Matplotlib figures of the trained agent on dataset ``observations`` and one start/goal pair."""
+        return {}
+
+    def extra_results(self) -> dict:
+        """Entries added to the run's ``results.json`` (e.g. the learned step size)."""
+        return {}
+
+    def saved_extras(self) -> dict:
+        """Non-tensor facts saved beside the state dict (e.g. the radius the planner needs)."""
+        return {}
+
+    def load_extras(self, extras: dict) -> None:
+        pass

@@ -1,0 +1,279 @@
+"""Speed of every registered agent's update, decision latency and batched evaluation (``recipes/benchmark.py``).
+
+Every agent is timed through the same :func:`~torchrl_ebm.trainers.offline.update_step` the trainer
+runs, on a synthetic batch of the task's shapes (built with
+:meth:`~torchrl_ebm.agents.Agent.for_benchmark`: no dataset, so without dataset-derived steps such
+as the energy model's value-guided relabelling). FLOPs are counted with torch's own formulas.
+"""
+from __future__ import annotations
+
+import platform
+import statistics
+import time
+from collections.abc import Callable
+
+import torch
+from omegaconf import DictConfig
+from tensordict import TensorDict
+from torch.utils._python_dispatch import TorchDispatchMode
+from torch.utils.flop_counter import flop_registry
+
+from torchrl_ebm.agents import get_agent
+from torchrl_ebm.evaluation import evaluate_goal_policy
+from torchrl_ebm.modules import make_mlp, StackedEnsemble
+from torchrl_ebm.objectives import SeedStack
+from torchrl_ebm.tasks import get_task
+from torchrl_ebm.trainers.offline import loss_terms, update_step
+from torchrl_ebm.trainers.runtime import autocast
+
+__all__ = ["FlopCounter", "matmul_peak_gflops", "synthetic_batch", "run_benchmark", "to_markdown",
+           "gciql_flops_per_step"]
+
+
+class FlopCounter(TorchDispatchMode):
+    """Counts matmul/conv FLOPs with torch's own formulas (``torch.utils.flop_counter``), without the
+    module tracker of ``FlopCounterMode`` (which cannot walk TensorDict parameter containers)."""
+
+    def __init__(self):
+        super().__init__()
+        self.total = 0
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        kwargs = kwargs or {}
+        out = func(*args, **kwargs)
+        formula = flop_registry.get(func._overloadpacket)
+        if formula is not None:
+            self.total += formula(*args, **kwargs, out_val=out)
+        return out
+
+
+def matmul_peak_gflops(n: int = 512, repeats: int = 200, dtype: torch.dtype = torch.float32, rounds: int = 5) -> float:
+    """The best rate of ``rounds`` rounds of ``repeats`` ``n x n`` matmuls (a peak: a neighbour's
+    burst on a shared machine can only lower a round)."""
+    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
+    for _ in range(10):
+        a @ b
+    best = 0.0
+    for _ in range(rounds):
+        start = time.perf_counter()
+        for _ in range(repeats):
+            a @ b
+        best = max(best, 2 * n**3 * repeats / (time.perf_counter() - start) / 1e9)
+    return best
+
+
+def synthetic_batch(task, batch_size: int) -> TensorDict:
+    """A goal-conditioned TED batch of the task's shapes (random observations, goals, targets,
+    actions in [-1, 1], reward -1, not terminated), as the goal-conditioned buffers write it."""
+    task = get_task(task)
+    b, ob, act = int(batch_size), task.observation_dim, task.action_dim
+    return TensorDict({
+        "observation": torch.randn(b, ob), "goal": torch.randn(b, ob), "actor_goal": torch.randn(b, ob),
+        "target_observation": torch.randn(b, ob), "action": torch.rand(b, act) * 2 - 1,
+        "next": {"observation": torch.randn(b, ob), "goal": torch.randn(b, ob), "reward": -torch.ones(b, 1),
+                 "terminated": torch.zeros(b, 1, dtype=torch.bool), "done": torch.zeros(b, 1, dtype=torch.bool)},
+    }, [b])
+
+
+def _measure(step_fn, warmup: int, timed: int, rounds: int = 1) -> tuple[float, float]:
+    """(steps per second, FLOPs per step): the median rate over ``rounds`` rounds of
+    ``ceil(timed / rounds)`` steps (robust to a neighbour's burst on a shared machine)."""
+    for _ in range(warmup):
+        step_fn()
+    with FlopCounter() as counter:
+        step_fn()
+    flops = counter.total
+    per_round = max(1, -(-int(timed) // int(rounds)))
+    rates = []
+    for _ in range(int(rounds)):
+        start = time.perf_counter()
+        for _ in range(per_round):
+            step_fn()
+        rates.append(per_round / (time.perf_counter() - start))
+    return statistics.median(rates), float(flops)
+
+
+def _agent(run_cfg: DictConfig, seed: int = 0):
+    torch.manual_seed(seed)
+    cls = get_agent(run_cfg.agent.name, run_cfg.agent.get("module"))
+    return cls.for_benchmark(cls.make_config(run_cfg.agent), run_cfg.task, run_cfg.size)
+
+
+def bench_update(run_cfg: DictConfig, cfg: DictConfig, precision: str) -> dict:
+    """One agent's training step as the trainer runs it, at ``train.precision=precision``."""
+    agent = _agent(run_cfg)
+    update = update_step(agent, agent.make_optimizer(), autocast(precision, torch.device("cpu")))
+    batch = synthetic_batch(run_cfg.task, run_cfg.train.batch_size)
+    rate, flops = _measure(lambda: update(batch.clone()), cfg.warmup_steps, cfg.timed_steps, cfg.timed_rounds)
+    return {"steps_per_second": rate, "flops_per_step": flops, "precision": precision}
+
+
+def bench_seed_stack(run_cfg: DictConfig, cfg: DictConfig) -> dict:
+    """S seeds of a stackable agent: one :class:`~torchrl_ebm.objectives.SeedStack` (vmapped) step vs S separate steps."""
+    n = int(cfg.seed_stack_seeds)
+    batch = synthetic_batch(run_cfg.task, run_cfg.train.batch_size)
+    agents = [_agent(run_cfg, s) for s in range(n)]
+    stack = SeedStack(agents, loss_terms)
+    opt = agents[0].make_optimizer(stack.parameters())
+    tau, before = agents[0].soft_update_tau, agents[0].soft_update_before_optimizer_step
+
+    def stacked_step():
+        stacked = torch.stack([a.prepare(batch.clone()) for a in agents])
+        opt.zero_grad()
+        sum(v.sum() for v in stack(stacked).values()).backward()
+        if before and tau is not None:
+            stack.soft_update(tau)
+        opt.step()
+        if not before and tau is not None:
+            stack.soft_update(tau)
+
+    separate = [_agent(run_cfg, s) for s in range(n)]
+    updates = [update_step(a, a.make_optimizer()) for a in separate]
+
+    def separate_steps():
+        for update in updates:
+            update(batch.clone())
+
+    stacked_rate, _ = _measure(stacked_step, cfg.warmup_steps, cfg.timed_steps, cfg.timed_rounds)
+    separate_rate, _ = _measure(separate_steps, cfg.warmup_steps, cfg.timed_steps, cfg.timed_rounds)
+    return {"seeds": n, "stacked_seed_steps_per_second": n * stacked_rate,
+            "separate_seed_steps_per_second": n * separate_rate, "gain": stacked_rate / separate_rate}
+
+
+def bench_decision(run_cfg: DictConfig, cfg: DictConfig) -> dict:
+    """Milliseconds per decision of the agent's default evaluation policy, at each batch size."""
+    agent = _agent(run_cfg).eval()
+    policy, task = agent.policy(), get_task(run_cfg.task)
+    out = {}
+    with torch.no_grad():
+        for b in cfg.decision_batches:
+            td = TensorDict(observation=torch.randn(b, task.observation_dim), goal=torch.randn(b, task.observation_dim),
+                            batch_size=[b])
+            for _ in range(5):
+                policy(td.clone())
+            start = time.perf_counter()
+            for _ in range(cfg.decision_repeats):
+                policy(td.clone())
+            out[f"decision_ms_batch{b}"] = 1000 * (time.perf_counter() - start) / cfg.decision_repeats
+    return out
+
+
+def bench_eval(run_cfg: DictConfig, cfg: DictConfig) -> dict:
+    """Env steps/s of the OGBench protocol with the agent's default policy: 5 x N episodes batched
+    (:class:`~torchrl_ebm.envs.OGBenchVectorEnv`, and a ``SerialEnv`` of wrapped envs) vs episodes
+    run one at a time with the wrapped TorchRL env, as a user would loop over episodes (the rate is
+    per env step, so the episode count does not matter)."""
+    policy, task = _agent(run_cfg).eval().policy(), run_cfg.task
+    n, steps = int(cfg.eval_episodes_per_task), cfg.eval_max_steps
+    out = {"agent": run_cfg.agent.name, "episodes_batched": 5 * n, "max_episode_steps": steps}
+    for name, vectorized in (("batched_vector", True), ("batched_serial", False)):
+        r = evaluate_goal_policy(policy, task, episodes_per_task=n, max_episode_steps=steps, progress=False,
+                                 vectorized=vectorized)
+        out[f"{name}_env_steps_per_second"] = r["env_steps"] / r["seconds"]
+    env_steps, seconds = 0, 0.0
+    for k in range(int(cfg.eval_single_episodes)):
+        r = evaluate_goal_policy(policy, task, episodes_per_task=1, task_ids=[1 + k % 5], max_episode_steps=steps,
+                                 seed=k, progress=False, vectorized=False)
+        env_steps, seconds = env_steps + r["env_steps"], seconds + r["seconds"]
+    out["single_env_steps_per_second"] = env_steps / seconds
+    out["speedup"] = out["batched_vector_env_steps_per_second"] / out["single_env_steps_per_second"]
+    return out
+
+
+def gciql_flops_per_step(size: DictConfig, ob: int = 2, act: int = 2) -> float:
+    """FLOPs of one OGBench GCIQL update at this size, the reference HILP is compared with: the
+    value's target ``V(s', g)`` and the target critic ``Q̄(s, g, a)`` forwards, then forward and
+    backward of the critic ensemble (2), the value and the actor (the AWR actor loss reuses the
+    critic's and value's forwards, as XLA does with identical computations). Counted with the
+    same formulas on the same LN-MLPs (goal of the observation's size)."""
+    hidden, b = tuple(size.hidden), int(size.batch_size)
+    critic = StackedEnsemble(lambda: make_mlp(2 * ob + act, 1, hidden), 2)
+    target = StackedEnsemble(lambda: make_mlp(2 * ob + act, 1, hidden), 2)
+    value = make_mlp(2 * ob, 1, hidden)
+    actor = make_mlp(2 * ob, 2 * act, hidden, layer_norm=False)
+    s_g, s_g_a = torch.randn(b, 2 * ob), torch.randn(b, 2 * ob + act)
+    with FlopCounter() as counter:
+        with torch.no_grad():
+            value(s_g)
+            target(s_g_a)
+        (critic(s_g_a).sum() + value(s_g).sum() + actor(s_g).sum()).backward()
+    return float(counter.total)
+
+
+def _entry(agent: str, precision: str) -> str:
+    return agent if precision == "float32" else f"{agent}_{precision}"
+
+
+def run_benchmark(cfg: DictConfig, compose_run: Callable[[list[str]], DictConfig]) -> dict:
+    """Every agent of ``cfg.agents`` at every size of ``cfg.sizes``; ``compose_run(overrides)`` gives the
+    training config of ``agent=<name> size=<size>`` (plus ``cfg.agent_overrides[<name>]``)."""
+    if cfg.threads:
+        torch.set_num_threads(int(cfg.threads))
+    peaks = {"float32": matmul_peak_gflops()}
+    if "bfloat16" in cfg.precisions:
+        peaks["bfloat16"] = matmul_peak_gflops(dtype=torch.bfloat16)
+    res = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
+                       "torch_threads": torch.get_num_threads(), "torch": torch.__version__},
+           "matmul_peak_gflops": peaks["float32"], "matmul_peak_gflops_by_dtype": peaks, "sizes": {}}
+    runs = {}
+    for size in cfg.sizes:
+        entry = {"decision": {}}
+        for name in cfg.agents:
+            run = compose_run([f"agent={name}", f"size={size}", f"task={cfg.task}",
+                               *[f"agent.{o}" for o in (cfg.agent_overrides or {}).get(name, [])]])
+            runs[(size, name)] = run
+            for precision in cfg.precisions:
+                e = bench_update(run, cfg, precision)
+                e["gflops_per_second"] = e["flops_per_step"] * e["steps_per_second"] / 1e9
+                e["fraction_of_peak"] = e["gflops_per_second"] / peaks[precision]
+                ref = (cfg.reference.get(size) or {}).get(name)
+                if ref is not None:
+                    agent, rate = ref
+                    e["reference"] = {"agent": agent, "steps_per_second": rate, "ratio": e["steps_per_second"] / rate}
+                    if agent == "GCIQL":  # the same comparison per FLOP: our GFLOP/s over the reference's
+                        flops = gciql_flops_per_step(run.size)
+                        e["reference"]["flops_per_step"] = flops
+                        e["reference"]["flop_ratio"] = e["gflops_per_second"] / (rate * flops / 1e9)
+                entry[_entry(name, precision)] = e
+            entry["decision"][name] = bench_decision(run, cfg)
+            if size in cfg.seed_stack_sizes and get_agent(name).stackable:
+                entry.setdefault("seed_stack", {})[name] = bench_seed_stack(run, cfg)
+        res["sizes"][size] = entry
+    res["evaluation"] = bench_eval(runs[(cfg.sizes[0], cfg.eval_agent)], cfg)
+    return res
+
+
+def to_markdown(res: dict) -> str:
+    peaks = res.get("matmul_peak_gflops_by_dtype", {"float32": res["matmul_peak_gflops"]})
+    lines = [f"Machine: {res['machine']['platform']}, {res['machine']['torch_threads']} torch threads, "
+             "matmul peak (512x512) " + ", ".join(f"{v:.0f} GFLOP/s {k}" for k, v in peaks.items()) + ".", "",
+             "| size | agent | precision | steps/s | GFLOP/step | GFLOP/s | % of peak | reference (JAX, steps/s) | ratio "
+             "| reference GFLOP/step | ratio per FLOP |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for size, e in res["sizes"].items():
+        for key, x in e.items():
+            if key in ("decision", "seed_stack"):
+                continue
+            ref = x.get("reference")
+            ref_cols = (f"{ref['agent']} {ref['steps_per_second']} | {ref['ratio']:.2f} | " if ref else "– | – | ")
+            ref_cols += (f"{ref['flops_per_step'] / 1e9:.2f} | {ref['flop_ratio']:.2f} |" if ref and "flop_ratio" in ref
+                         else "– | – |")
+            lines.append(f"| {size} | {key.split('_')[0]} | {x['precision']} | {x['steps_per_second']:.1f} | "
+                         f"{x['flops_per_step'] / 1e9:.2f} | {x['gflops_per_second']:.1f} | "
+                         f"{100 * x['fraction_of_peak']:.0f} | " + ref_cols)
+    lines += ["", "| size | agent | decision of its default policy (ms, by batch size) |", "|---|---|---|"]
+    for size, e in res["sizes"].items():
+        for agent, d in e["decision"].items():
+            lines.append(f"| {size} | {agent} | " + ", ".join(f"{k.split('batch')[1]}: {v:.2f}" for k, v in d.items())
+                         + " |")
+    for size, e in res["sizes"].items():
+        for agent, x in e.get("seed_stack", {}).items():
+            lines.append(f"\n{agent}, {x['seeds']} seeds at {size} size: one vmapped SeedStack update "
+                         f"{x['stacked_seed_steps_per_second']:.1f} seed-steps/s vs separate updates "
+                         f"{x['separate_seed_steps_per_second']:.1f} ({x['gain']:.2f}x).")
+    ev = res["evaluation"]
+    lines += ["", f"Evaluation ({ev['agent']}, {ev['episodes_batched']} episodes batched, at most "
+              f"{ev['max_episode_steps']} steps): vector env {ev['batched_vector_env_steps_per_second']:.0f} env "
+              f"steps/s, SerialEnv {ev['batched_serial_env_steps_per_second']:.0f}, one episode at a time "
+              f"{ev['single_env_steps_per_second']:.0f} ({ev['speedup']:.1f}x)."]
+    return "\n".join(lines)

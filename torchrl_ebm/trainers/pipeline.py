@@ -1,0 +1,175 @@
+"""The main job: from a task name to a run folder with every stage's agent, results.json, report.md and figures."""
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from torchrl_ebm.agents import file_digest, get_agent, load_agent, method_names
+from torchrl_ebm.checkpoint import atomic_write_text
+from torchrl_ebm.data import OGBenchExperienceReplay
+from torchrl_ebm.data.generation import dataset_paths, generate_dataset
+from torchrl_ebm.envs import make_ogbench_env
+from torchrl_ebm.errors import OGBenchInputError
+from torchrl_ebm.maze import maze_layout
+from torchrl_ebm.tasks import get_task
+from torchrl_ebm.trainers.offline import model_file, train
+
+__all__ = ["run_pipeline", "agent_chain", "write_report"]
+
+
+def agent_chain(name: str) -> list[str]:
+    """``name`` preceded by every agent it builds on (``requires``), in training order: ``ebm`` -> ``[hilp, ebm]``."""
+    chain: list[str] = []
+
+    def visit(agent: str, seen: tuple[str, ...]) -> None:
+        if agent in seen:
+            raise OGBenchInputError(f"agents require each other in a cycle: {' -> '.join(seen + (agent,))}")
+        for needed in get_agent(agent).requires.values():
+            visit(needed, seen + (agent,))
+        if agent not in chain:
+            chain.append(agent)
+
+    visit(name, ())
+    return chain
+
+
+def _common(cfg: DictConfig) -> list[str]:
+    """The run's task, seed, size (every size field as set here), device and data folders, for each stage."""
+    out = [f"task={cfg.task}", f"seed={cfg.seed}", f"size={cfg.size.name}", f"device={cfg.device}"]
+    out += [f"size.{k}={OmegaConf.to_container(v) if OmegaConf.is_config(v) else v}".replace(" ", "")
+            for k, v in cfg.size.items() if k != "name"]
+    if cfg.data_dir:
+        out.append(f"data.data_dir={cfg.data_dir}")
+    if cfg.cache_dir:
+        out.append(f"data.cache_dir={cfg.cache_dir}")
+    return out
+
+
+def _check_finished_stage(stage_dir: Path, stage_cfg: DictConfig) -> None:
+    """A finished stage is reused only if it was run with the config composed now, on the same inputs."""
+    saved = stage_dir / "config.yaml"
+    if saved.exists() and saved.read_text() != OmegaConf.to_yaml(stage_cfg, resolve=True):
+        raise OGBenchInputError(
+            f"{stage_dir} holds a finished stage trained with a different config than this run's (changed "
+            f"overrides, size or device?); use another run folder (hydra.run.dir=...) or delete {stage_dir}")
+    for field, req in json.loads((stage_dir / "results.json").read_text()).get("requires", {}).items():
+        if not Path(req["path"]).is_file() or file_digest(req["path"]) != req["sha256"]:
+            raise OGBenchInputError(f"{stage_dir} was trained on another {req['agent']} model than the one now at "
+                                    f"{req['path']}; delete {stage_dir} too, or use another run folder")
+
+
+def _figures(cfg: DictConfig, run_dir: Path, stages: dict[str, Path]) -> dict[str, str]:
+    from torchrl_ebm.viz import plot_learning_curves, save_figure
+
+    task = get_task(cfg.task)
+    layout = maze_layout(task.maze)
+    ds = OGBenchExperienceReplay(task.name, data_dir=cfg.data_dir, root=cfg.cache_dir)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    obs = ds[torch.randperm(len(ds), generator=gen)[: int(cfg.figures.states)]]["observation"]
+    env = make_ogbench_env(task, task_id=int(cfg.figures.task_id), seed=cfg.seed)
+    td = env.reset()
+    env.close()
+    figs = {}
+    for stage, stage_dir in stages.items():
+        figs.update(load_agent(model_file(stage_dir, stage)).figures(obs, td["observation"], td["goal"], layout,
+                                                                     cfg.figures))
+    for stage, stage_dir in stages.items():
+        cls = get_agent(stage)
+        figs[f"{stage}_curves"] = plot_learning_curves(stage_dir / "logs" / "scalars", list(cls.curve_metrics),
+                                                       title=f"{cls.method_names.get(stage, stage)} training")
+    return {name: str(save_figure(fig, run_dir / "figures" / f"{name}.png").relative_to(run_dir))
+            for name, fig in figs.items()}
+
+
+def write_report(run_dir: Path, results: dict) -> None:
+    """``report.md``: the success table of every evaluated method, timings, figures and the config."""
+    ev, names = results["evaluation"], method_names()
+    methods = list(ev)
+    tasks = list(ev[methods[0]]["per_task"])
+    lines = [f"# {results['task']} (seed {results['seed']}, size {results['size']})", "",
+             "Success rate (OGBench protocol: 5 tasks, deterministic actions, success at the final step).", "",
+             "| method | " + " | ".join(tasks) + " | overall |", "|---" * (len(tasks) + 2) + "|"]
+    for m in methods:
+        row = [f"{100 * ev[m]['per_task'][t]:.0f}" for t in tasks]
+        lines.append(f"| {names.get(m, m)} | " + " | ".join(row) + f" | **{100 * ev[m]['overall']:.1f}** |")
+    lines += ["", f"Episodes per task: {ev[methods[0]]['episodes_per_task']}."]
+    if results.get("latent_maze_spearman") is not None:
+        lines[-1] += f" Latent/maze-distance Spearman: {results['latent_maze_spearman']:.3f}."
+    lines += ["", "| stage | seconds |", "|---|---|"]
+    lines += [f"| {k} | {v:.0f} |" for k, v in results["wall_seconds"].items()]
+    lines += ["", "## Figures", ""]
+    lines += [f"![{name}]({path})" for name, path in results["figures"].items()]
+    lines += ["", "## Config", "", "```yaml", OmegaConf.to_yaml(OmegaConf.create(results["config"])), "```"]
+    atomic_write_text(run_dir / "report.md", "\n".join(lines))
+
+
+def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callable[[list[str]], DictConfig],
+                 progress: bool = True) -> dict:
+    """Dataset (generated if missing) -> each agent of :func:`agent_chain` (``cfg.agent``) in its own
+    stage folder ``<run>/<agent>`` -> figures -> ``results.json`` + ``report.md``.
+
+    A stage whose model and results exist is reused (only if its config is the one composed now and
+    the models it was trained on are unchanged), so a re-run continues after a crash. Each stage's
+    config is ``compose_stage(overrides)`` of the training config (``recipes/config/train.yaml``):
+    the run's task, seed, size, device and folders, ``agent=<stage>``, the models of the earlier
+    stages it requires, ``cfg.stage_defaults[<stage>]`` then ``cfg.overrides[<stage>]``.
+    """
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    task = get_task(cfg.task)
+    chain = agent_chain(cfg.agent)
+    walls = {}
+
+    start = time.perf_counter()
+    if not all(p.exists() for p in dataset_paths(task, cfg.data_dir)):
+        gen = cfg.get("generate") or {}
+        generate_dataset(task, cfg.data_dir, seed=cfg.data_seed, num_episodes=gen.get("num_episodes"),
+                         episode_length=gen.get("episode_length"), progress=progress)
+    walls["dataset"] = time.perf_counter() - start
+
+    stages, stage_cfgs, stage_results = {}, {}, {}
+    for i, stage in enumerate(chain):
+        stage_dir, start = run_dir / stage, time.perf_counter()
+        requires = [f"agent.{field}={model_file(stages[needed], needed)}"
+                    for field, needed in get_agent(stage).requires.items()]
+        overrides = (_common(cfg) + [f"agent={stage}", "eval.interval=0"] + requires
+                     + list((cfg.get("stage_defaults") or {}).get(stage, [])) + list((cfg.overrides or {}).get(stage, [])))
+        stage_cfg = compose_stage(overrides)
+        if not model_file(stage_dir, stage).exists() or not (stage_dir / "results.json").exists():
+            for later in chain[i + 1:]:
+                if (run_dir / later / "results.json").exists():
+                    raise OGBenchInputError(
+                        f"{run_dir / later} holds a {later} model trained on a previous {stage} model, which is "
+                        f"missing or unfinished in {stage_dir}; delete {run_dir / later} too, or use another run folder")
+            train(stage_cfg, stage_dir, progress=progress)
+        else:
+            _check_finished_stage(stage_dir, stage_cfg)
+        stages[stage], stage_cfgs[stage] = stage_dir, stage_cfg
+        stage_results[stage] = json.loads((stage_dir / "results.json").read_text())
+        walls[stage] = time.perf_counter() - start
+
+    start = time.perf_counter()
+    figures = _figures(cfg, run_dir, stages)
+    walls["figures"] = time.perf_counter() - start
+
+    evaluation, extras = {}, {}
+    for stage in chain:  # a later stage's evaluation of a method (same episodes) wins
+        for key, value in stage_results[stage]["final"].items():
+            (evaluation if isinstance(value, dict) and "per_task" in value else extras)[key] = value
+    corr = extras.get("latent_maze_correlation")
+    results = {
+        "task": task.name, "seed": cfg.seed, "size": cfg.size.name, "agent": cfg.agent, "stages": chain,
+        "evaluation": evaluation, **extras, "latent_maze_spearman": corr["spearman"] if corr else None,
+        "wall_seconds": walls, "figures": figures,
+        "artifacts": {stage: str(model_file(stages[stage], stage)) for stage in chain},
+        "config": {"pipeline": OmegaConf.to_container(cfg, resolve=True),
+                   **{stage: OmegaConf.to_container(c, resolve=True) for stage, c in stage_cfgs.items()}},
+    }
+    atomic_write_text(run_dir / "results.json", json.dumps(results, indent=2))
+    write_report(run_dir, results)
+    return results

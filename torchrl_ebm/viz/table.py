@@ -1,0 +1,131 @@
+"""The results table across runs: tasks x methods, mean ± std over seeds, with its two figures."""
+from __future__ import annotations
+
+import csv
+import glob
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from torchrl_ebm.checkpoint import atomic_write_text
+from torchrl_ebm.errors import OGBenchInputError
+from torchrl_ebm.tasks import get_task
+from torchrl_ebm.viz.figures import plt, save_figure
+
+__all__ = ["build_table", "collect", "summarise"]
+
+
+def collect(paths: list[str], size: str | None = None, *, names: dict[str, str]) -> dict:
+    """``{(task, method): {seed: overall success}}`` from results.json files (last file wins per key),
+    for the methods in ``names``.
+
+    Runs of one budget only: ``size`` keeps those of that size; without it, files of several sizes
+    are refused (their seeds would be mixed in one cell).
+    """
+    table = defaultdict(dict)
+    sizes = {}
+    for path in paths:
+        res = json.loads(Path(path).read_text())
+        if size is not None and res.get("size") != size:
+            continue
+        sizes.setdefault(res.get("size"), path)
+        evaluation = res.get("evaluation") or res.get("final") or {}
+        for method, ev in evaluation.items():
+            if method in names and isinstance(ev, dict) and "overall" in ev:
+                table[(get_task(res["task"]).name, method)][int(res["seed"])] = 100.0 * ev["overall"]
+    if len(sizes) > 1:
+        raise OGBenchInputError(f"results of several sizes {sorted(map(str, sizes))} (e.g. {list(sizes.values())[:2]}); "
+                                f"pass only_size=<one of them>")
+    return table
+
+
+def summarise(table: dict, names: dict[str, str]) -> tuple[list[str], list[str], dict]:
+    tasks = sorted({t for t, _ in table}, key=lambda n: (get_task(n).agent, get_task(n).dataset_type,
+                                                           ("medium", "large", "giant").index(get_task(n).maze)))
+    methods = [m for m in names if any(mm == m for _, mm in table)]
+    cells = {}
+    for key, seeds in table.items():
+        v = np.array(list(seeds.values()))
+        cells[key] = (v.mean(), v.std(), len(v))
+    return tasks, methods, cells
+
+
+def write_table(out: Path, tasks, methods, cells, published: dict, names: dict[str, str]) -> None:
+    pub_methods = sorted({m for t in tasks for m in published.get(t, {})})
+    header = ["dataset"] + [names[m] for m in methods] + [f"{m} (published)" for m in pub_methods]
+    rows = []
+    for t in tasks:
+        row = [t]
+        for m in methods:
+            c = cells.get((t, m))
+            row.append(f"{c[0]:.1f} ± {c[1]:.1f} ({c[2]})" if c else "–")
+        for m in pub_methods:
+            p = published.get(t, {}).get(m)
+            row.append(f"{p[0]} ± {p[1]}" if p else "–")
+        rows.append(row)
+    avg = ["average"] + [
+        f"{np.mean([cells[(t, m)][0] for t in tasks if (t, m) in cells]):.1f}"
+        if any((t, m) in cells for t in tasks) else "–" for m in methods
+    ] + [f"{np.mean([published[t][m][0] for t in tasks if m in published.get(t, {})]):.1f}" for m in pub_methods]
+    rows.append(avg)
+    md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + ["| " + " | ".join(r) + " |" for r in rows]
+    md += ["", "Success rate (%), mean ± std over seeds (number of seeds); published columns: OGBench paper, 8 seeds."]
+    atomic_write_text(out / "table.md", "\n".join(md))
+    with open(out / "table.csv", "w", newline="") as f:
+        csv.writer(f).writerows([header] + rows)
+
+
+def plot_maze_size(tasks, methods, cells, names):
+    """Success vs maze size, one line per method and dataset type (paper Fig. 3)."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    mazes = ["medium", "large", "giant"]
+    for m in methods:
+        for dtype in sorted({get_task(t).dataset_type for t in tasks}):
+            ys = []
+            for maze in mazes:
+                vals = [cells[(t, m)][0] for t in tasks if (t, m) in cells and get_task(t).maze == maze
+                        and get_task(t).dataset_type == dtype]
+                ys.append(np.mean(vals) if vals else np.nan)
+            ax.plot(mazes, ys, "o-", label=f"{names[m]} / {dtype}")
+    ax.set_xlabel("maze size")
+    ax.set_ylabel("success rate (%)")
+    ax.set_ylim(0, 100)
+    ax.set_title("success vs maze size")
+    ax.legend(fontsize=7)
+    return fig
+
+
+def plot_categories(tasks, methods, cells, names):
+    """Mean success per dataset category (navigate / stitch / explore), per method (paper Fig. 4)."""
+    cats = [c for c in ("navigate", "stitch", "explore") if any(get_task(t).dataset_type == c for t in tasks)]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    width = 0.8 / max(1, len(methods))
+    for i, m in enumerate(methods):
+        ys = [np.mean([cells[(t, m)][0] for t in tasks if (t, m) in cells and get_task(t).dataset_type == c] or
+                      [np.nan]) for c in cats]
+        ax.bar(np.arange(len(cats)) + i * width, ys, width, label=names[m])
+    ax.set_xticks(np.arange(len(cats)) + width * (len(methods) - 1) / 2, cats)
+    ax.set_ylabel("success rate (%)")
+    ax.set_ylim(0, 100)
+    ax.set_title("success per dataset category")
+    ax.legend(fontsize=7)
+    return fig
+
+
+def build_table(run_globs: list[str], out: str | Path, size: str | None = None, *, names: dict[str, str],
+                published: dict | None = None) -> dict:
+    """Collects the results.json files matching ``run_globs`` into ``out``: ``table.md``, ``table.csv``,
+    the success-vs-maze-size and per-category plots. ``names``: ``{method: label}`` of the measured
+    methods (the agent registry's :func:`~torchrl_ebm.agents.method_names`); ``published``:
+    ``{task: {method: [mean, std]}}`` reference columns."""
+    paths = sorted({p for g in run_globs for p in glob.glob(g, recursive=True)})
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tasks, methods, cells = summarise(collect(paths, size, names=names), names)
+    write_table(out, tasks, methods, cells, published or {}, names)
+    save_figure(plot_maze_size(tasks, methods, cells, names), out / "success_vs_maze_size.png")
+    save_figure(plot_categories(tasks, methods, cells, names), out / "success_per_category.png")
+    return {"files": paths, "tasks": tasks, "methods": methods,
+            "cells": {f"{t}/{m}": c for (t, m), c in cells.items()}}
