@@ -33,13 +33,13 @@ def compose_config(name: str, overrides: list[str]):
         return compose(name, overrides=list(overrides))
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def compose_cfg():
     """``compose_cfg(name, overrides)``: a recipe config composed by hydra."""
     return compose_config
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def compose_train():
     """``compose_train(overrides)``: the training config, as the pipeline composes its stages."""
     return lambda overrides: compose_config("train", overrides)

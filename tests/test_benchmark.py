@@ -1,31 +1,26 @@
-import sys
-from pathlib import Path
+"""The benchmark: every registered agent's update timed through the trainer's step, FLOPs counted by hand."""
+import torch
+from omegaconf import OmegaConf
 
-from hydra import compose, initialize_config_dir
-
-RECIPES = Path(__file__).resolve().parents[1] / "recipes"
-sys.path.insert(0, str(RECIPES))
-
-from benchmark import FlopCounter, run_benchmark, to_markdown  # noqa: E402
+from torchrl_ebm.trainers.benchmark import FlopCounter, gciql_flops_per_step, run_benchmark, to_markdown
 
 
 def test_flop_counter_counts_a_matmul():
-    import torch
-
     with FlopCounter() as c:
         torch.randn(8, 16) @ torch.randn(16, 4)
     assert c.total == 2 * 8 * 16 * 4
 
 
-def test_benchmark_runs_at_tiny_size():
-    with initialize_config_dir(config_dir=str(RECIPES / "config"), version_base="1.3"):
-        cfg = compose("benchmark", overrides=["sizes=[tiny]", "timed_steps=2", "warmup_steps=1", "planner_repeats=2",
-                                              "eval_episodes_per_task=1", "eval_max_steps=5", "eval_single_episodes=1", "seed_stack_seeds=2",
-                                              "seed_stack_sizes=[tiny]", "ebm_compile=false"])
-    res = run_benchmark(cfg)
+def test_benchmark_runs_at_tiny_size(compose_cfg, compose_train):
+    cfg = compose_cfg("benchmark", ["sizes=[tiny]", "timed_steps=2", "warmup_steps=1", "decision_repeats=2",
+                                    "eval_episodes_per_task=1", "eval_max_steps=5", "eval_single_episodes=1",
+                                    "seed_stack_seeds=2", "seed_stack_sizes=[tiny]",
+                                    'agent_overrides.ebm=["loss.min_steps=3","loss.max_steps=3","compile=false"]'])
+    res = run_benchmark(cfg, compose_train)
     tiny = res["sizes"]["tiny"]
     assert tiny["hilp"]["steps_per_second"] > 0 and tiny["hilp"]["flops_per_step"] > 0
-    assert set(tiny["planner"]) == {"decision_ms_batch1", "decision_ms_batch250"}
+    assert set(tiny["decision"]) == {"hilp", "ebm"}
+    assert set(tiny["decision"]["ebm"]) == {"decision_ms_batch1", "decision_ms_batch250"}
     assert tiny["hilp_bfloat16"]["precision"] == "bfloat16" and tiny["hilp_bfloat16"]["steps_per_second"] > 0
     # the same update is counted whatever the precision; the reference ratio is steps/s over GCIQL's
     assert tiny["hilp_bfloat16"]["flops_per_step"] == tiny["hilp"]["flops_per_step"]
@@ -38,15 +33,12 @@ def test_benchmark_runs_at_tiny_size():
     assert tiny["ebm_bfloat16"]["flops_per_step"] == tiny["ebm"]["flops_per_step"] and "| tiny | ebm | bfloat16 |" in md
     assert tiny["ebm_bfloat16"]["reference"]["agent"] == "CRL"
     ev = res["evaluation"]
-    assert ev["batched_vector_env_steps_per_second"] > 0 and ev["speedup"] > 0 and "vector env" in to_markdown(res)
-    assert tiny["seed_stack"]["gain"] > 0 and "seed-steps/s" in to_markdown(res)
+    assert ev["agent"] == "ebm" and ev["batched_vector_env_steps_per_second"] > 0 and ev["speedup"] > 0
+    assert "vector env" in md and set(tiny["seed_stack"]) == {"hilp"}  # the energy loss is not stackable
+    assert tiny["seed_stack"]["hilp"]["gain"] > 0 and "seed-steps/s" in md
 
 
 def test_gciql_reference_flops_by_hand():
-    from omegaconf import OmegaConf
-
-    from benchmark import gciql_flops_per_step
-
     b, w = 1, 8  # one row: no LayerNorm folding in the ensembles (its parameter-sized matmul would count too)
 
     def mlp(d_in, d_out, forward_only=False):  # Linear(d_in, w) -> Linear(w, d_out); input without grad

@@ -175,3 +175,18 @@ def test_basin_statistics_on_a_convex_energy():
     flat = basin_statistics(lambda a, b: 0.0 * (a * b).sum(-1), z_t, z_g, steps=5, step_size=0.2)
     assert flat["converged_fraction"] < 0.5
     assert abs(flat["mean_spread"] - flat["mean_initial_spread"]) < 1e-6
+
+
+def test_out_keys_and_the_keyword_argument_call():
+    from torchrl_ebm.modules import TransitionEnergy
+    from torchrl_ebm.objectives import EnergyShapingLoss
+
+    loss = EnergyShapingLoss(TransitionEnergy(4, num_cells=(8,)), contrastive_coef=0.1)
+    assert loss.out_keys[:2] == ["loss_refine", "loss_contrastive"] and "ebm/energy_gap" in loss.out_keys
+    z = torch.zeros(6, 4)
+    torch.manual_seed(0)
+    values = loss(latent=z, target_latent=z + 1, goal_latent=z + 2)
+    assert isinstance(values, tuple) and len(values) == len(loss.out_keys)
+    torch.manual_seed(0)
+    td = loss(TensorDict(latent=z, target_latent=z + 1, goal_latent=z + 2, batch_size=[6]))
+    assert set(td.keys()) == set(loss.out_keys)

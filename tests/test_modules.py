@@ -62,7 +62,7 @@ def test_skill_networks():
     dist = actor.get_dist(td.clone())
     assert dist.log_prob(td["action"]).shape == (4,)
     q = make_skill_critic(2, 8, 2, num_cells=(16,), ensemble_size=2)(td.clone())
-    assert q["state_action_value"].shape == (4, 2)
+    assert q["state_action_value"].shape == (2, 4, 1) and q.batch_size == (2, 4)  # ensemble on the leading dim
     v = make_skill_value(2, 8, num_cells=(16,))(td.clone())
     assert v["state_value"].shape == (4, 1)
 

@@ -14,9 +14,15 @@ from torchrl_ebm.trainers.pipeline import agent_chain, run_pipeline
 REFERENCE = Path(__file__).parent / "data" / "pipeline_smoke_reference.json"
 
 
+# state-dict names that moved: the skill critic is its own TensorDictModuleBase now (no ``module`` level)
+RENAMED = {"qvalue_network_params.module.ensemble": "qvalue_network_params.ensemble"}
+
+
 def _fingerprints_match(reference: dict, state: dict, prefix: str, what: str) -> None:
     """Each recorded tensor's sum and norm (float64) against the tensor under ``prefix + name``."""
     for name, (total, norm, first) in reference.items():
+        for old, new in RENAMED.items():
+            name = name.replace(old, new)
         t = state[prefix + name].double()
         assert t.sum().item() == pytest.approx(total, rel=1e-4, abs=1e-6), f"{what}: {name}"
         assert t.norm().item() == pytest.approx(norm, rel=1e-4, abs=1e-6), f"{what}: {name}"

@@ -108,3 +108,54 @@ def test_goal_radius_makes_a_near_goal_its_own_subgoal():
     torch.testing.assert_close(near["subgoal_latent"][~inside], plain["subgoal_latent"][~inside])
     with pytest.raises(ValueError, match="goal_radius"):
         EnergyPlanner(enc, energy, goal_radius=-1.0)
+
+
+def test_transition_energy_pickles_without_touching_the_original():
+    import pickle
+
+    energy = TransitionEnergy(4, num_cells=(8, 8))
+    before = {k: v.clone() for k, v in energy.state_dict().items()}
+    copy = pickle.loads(pickle.dumps(energy))
+    z = torch.randn(5, 4)
+    torch.testing.assert_close(copy.eval()(z, z + 1), energy.eval()(z, z + 1))
+    assert copy.training == energy.training and copy.has_input_grads
+    for k, v in energy.state_dict().items():  # spectral norm's u, v included, unchanged
+        torch.testing.assert_close(v, before[k], rtol=0, atol=0)
+        torch.testing.assert_close(copy.state_dict()[k], v, rtol=0, atol=0)
+
+
+@pytest.mark.filterwarnings("ignore::FutureWarning")  # torchrl's collector notice about policy transforms
+def test_the_planner_runs_in_collector_and_parallel_env_workers():
+    import gc
+    from functools import partial
+
+    from torchrl.collectors import MultiSyncCollector
+    from torchrl.envs import EnvCreator, ParallelEnv
+
+    from torchrl_ebm.envs import make_ogbench_env
+    from torchrl_ebm.modules import make_skill_actor
+    from torchrl_ebm.planning import EnergyPlannerTransform
+
+    torch.manual_seed(0)
+    planner = EnergyPlanner(HilbertEncoder(2, latent_dim=4, num_cells=(8,)), TransitionEnergy(4, num_cells=(8,)),
+                            steps=1)
+    policy = RefinementActor(planner, make_skill_actor(2, 4, 2, num_cells=(8,))).eval()  # (no power iterations)
+    weights = {k: v.clone() for k, v in policy.state_dict().items()}
+    make = EnvCreator(partial(make_ogbench_env, "pointmaze-medium-navigate", max_episode_steps=10))
+    collector = MultiSyncCollector([make, make], policy, frames_per_batch=20, total_frames=20)
+    try:
+        (batch,) = list(collector)
+    finally:
+        collector.shutdown()
+        del collector  # torchrl's weight-sync scheme must be finalised now: at interpreter exit it hangs
+        gc.collect()
+    assert batch["skill"].shape[-1] == 4 and "subgoal_latent" in batch.keys() and batch.numel() == 20
+    for k, v in policy.state_dict().items():  # the caller's policy is left as it was (no meta tensors)
+        assert v.device.type == "cpu"
+        torch.testing.assert_close(v, weights[k], rtol=0, atol=0)
+    env = ParallelEnv(2, EnvCreator(lambda: make_ogbench_env("pointmaze-medium-navigate", max_episode_steps=10)
+                                    .append_transform(EnergyPlannerTransform(planner))))
+    try:
+        assert env.reset()["skill"].shape == (2, 4)
+    finally:
+        env.close()

@@ -16,7 +16,7 @@ def make_losses(seed: int) -> nn.ModuleDict:
     enc = HilbertEncoder(2, latent_dim=8, num_cells=HIDDEN)
     hl = HilbertRepresentationLoss(enc)
     sl = SkillPolicyLoss(make_skill_actor(2, 8, 2, num_cells=HIDDEN), make_skill_critic(2, 8, 2, num_cells=HIDDEN),
-                         make_skill_value(2, 8, num_cells=HIDDEN), enc)
+                         make_skill_value(2, 8, num_cells=HIDDEN), enc, skills="from_batch")
     return nn.ModuleDict(dict(hilbert=hl, skill=sl, encoder=enc))  # the encoder is shared by both losses
 
 

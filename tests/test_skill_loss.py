@@ -3,7 +3,7 @@ import math
 import pytest
 import torch
 from tensordict import TensorDict
-from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict.nn import TensorDictModuleBase, TensorDictModule, TensorDictSequential
 from tensordict.nn.distributions import AddStateIndependentNormalScale
 from torch import nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
@@ -32,6 +32,21 @@ class _Cat(nn.Module):
         return self.net(torch.cat(xs, -1))
 
 
+class _EnsembleCritic(TensorDictModuleBase):
+    """Two critics from one Linear's two outputs, the ensemble on the leading dim: ``[E, B, 1]``."""
+
+    in_keys = ["observation", "skill", "action"]
+    out_keys = ["state_action_value"]
+
+    def __init__(self, lin):
+        super().__init__()
+        self.lin = lin
+
+    def forward(self, td):
+        q = self.lin(torch.cat([td.get(k) for k in self.in_keys], -1))  # [B, E]
+        return TensorDict({"state_action_value": q.movedim(-1, 0).unsqueeze(-1)}, [q.shape[-1], *td.batch_size])
+
+
 def _hand_networks():
     """V(s, z) = s_x;  Q_k(s, z, a) = (k + 1) * a_x;  pi(. | s, z) = N(0, I)."""
     v_lin = nn.Linear(4, 1)
@@ -45,7 +60,7 @@ def _hand_networks():
         q_lin.weight[0, 4] = 1.0
         q_lin.weight[1, 4] = 2.0
     value = ValueOperator(_Cat(v_lin), in_keys=["observation", "skill"], out_keys=["state_value"])
-    critic = TensorDictModule(_Cat(q_lin), in_keys=["observation", "skill", "action"], out_keys=["state_action_value"])
+    critic = _EnsembleCritic(q_lin)
     actor = ProbabilisticActor(
         TensorDictSequential(
             TensorDictModule(_Cat(loc_lin), in_keys=["observation", "skill"], out_keys=["loc_raw"]),
@@ -118,22 +133,22 @@ def test_each_term_trains_only_its_network(term, owner):
     assert all(p.grad is None for p in enc.parameters())  # phi is frozen for the skill losses
 
 
-def test_encoder_is_not_a_parameter_and_all_networks_train():
+def test_the_encoder_is_read_but_never_trained_and_all_networks_train():
     loss, enc = _loss()
     params = list(loss.parameters())
-    assert not {id(p) for p in enc.parameters()} & {id(p) for p in params}
+    encoder = {id(p) for p in enc.parameters()}
+    assert encoder <= {id(p) for p in params}  # a submodule: moved and saved with the loss
     assert len(params) == len({id(p) for p in params})
     out = loss(_batch(64))
     sum(v for k, v in out.items() if k.startswith("loss_")).backward()
     for p in params:
-        assert p.grad is not None
+        assert (p.grad is None) == (id(p) in encoder)
 
 
 def test_state_dict_round_trip():
     a, enc = _loss(0)
     b, _ = _loss(1)
-    b.load_state_dict(a.state_dict())
-    b.__dict__["encoder"] = enc
+    b.load_state_dict(a.state_dict())  # the encoder's weights included
     td = _batch(16)
     torch.manual_seed(5)
     out_a = a(td)
@@ -166,3 +181,33 @@ def test_unit_skills():
     z = sample_unit_skills(1000, 32)
     torch.testing.assert_close(z.norm(dim=-1), torch.ones(1000))
     assert z.mean(0).abs().max() < 0.1
+
+
+def test_skills_in_the_batch_do_not_change_the_objective_unless_asked_for():
+    loss, _ = _loss()
+    td = _batch(16)
+    collected = td.clone().set("skill", torch.nn.functional.normalize(torch.randn(16, 4), dim=-1))
+    torch.manual_seed(3)
+    fresh = loss(td)
+    torch.manual_seed(3)
+    with_skill = loss(collected)  # a planner's / HILP policy's skills in the data are ignored
+    torch.testing.assert_close(with_skill["loss_qvalue"], fresh["loss_qvalue"])
+    loss.skills = "from_batch"
+    given = loss(collected)
+    assert not torch.allclose(given["loss_qvalue"], fresh["loss_qvalue"])
+    with pytest.raises(KeyError, match="skill"):
+        loss(td)
+    with pytest.raises(ValueError, match="skills"):
+        SkillPolicyLoss(*_hand_networks(), _identity_encoder(), skills="batch")
+
+
+def test_in_keys_come_from_the_networks_and_value_keys_are_accepted_keys():
+    loss, _ = _loss()
+    assert loss.in_keys == ["observation", "action", ("next", "observation")]
+    loss.skills = "from_batch"
+    assert set(loss.in_keys) == {"observation", "skill", "action", ("next", "observation")}
+    assert loss.tensor_keys.state_action_value == "state_action_value"
+    assert loss.tensor_keys.state_value == "state_value"
+    loss.set_keys(state_value="v")  # the value network writes state_value: renaming it breaks the read
+    with pytest.raises(KeyError):
+        loss(_batch(4).set("skill", torch.zeros(4, 4)))

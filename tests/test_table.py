@@ -1,11 +1,20 @@
+"""The results table: mean ± std over seeds per task and method, the published columns, the figures."""
 import json
+import subprocess
 import sys
 from pathlib import Path
 
-RECIPES = Path(__file__).resolve().parents[1] / "recipes"
-sys.path.insert(0, str(RECIPES))
+import yaml
 
-from table import build_table  # noqa: E402
+from torchrl_ebm.agents import method_names
+from torchrl_ebm.viz import build_table
+
+RECIPES = Path(__file__).resolve().parents[1] / "recipes"
+PUBLISHED = yaml.safe_load((RECIPES / "config" / "published_ogbench.yaml").read_text())
+
+
+def table(globs, out, size=None):
+    return build_table(globs, out, size, names=method_names(), published=PUBLISHED)
 
 
 def _result(path, task, seed, ebm, hilp):
@@ -18,12 +27,12 @@ def test_table_mean_std_and_figures(tmp_path):
     _result(tmp_path / "a" / "results.json", "pointmaze-medium-navigate", 0, 0.6, 0.4)
     _result(tmp_path / "b" / "results.json", "pointmaze-medium-navigate", 1, 0.8, 0.5)
     _result(tmp_path / "c" / "results.json", "pointmaze-large-stitch-v0", 0, 0.2, 0.1)
-    info = build_table([str(tmp_path / "**" / "results.json")], tmp_path / "out")
+    info = table([str(tmp_path / "**" / "results.json")], tmp_path / "out")
     assert len(info["files"]) == 3
     md = (tmp_path / "out" / "table.md").read_text()
-    assert "| pointmaze-medium-navigate | 70.0 ± 10.0 (2) | 45.0 ± 5.0 (2) |" in md
-    assert "| pointmaze-large-stitch | 20.0 ± 0.0 (1) | 10.0 ± 0.0 (1) |" in md
-    assert "GCIQL (published)" in md and "| average | 45.0 | 27.5 |" in md
+    assert "| pointmaze-medium-navigate | 45.0 ± 5.0 (2) | 70.0 ± 10.0 (2) |" in md
+    assert "| pointmaze-large-stitch | 10.0 ± 0.0 (1) | 20.0 ± 0.0 (1) |" in md
+    assert "GCIQL (published)" in md and "| average | 27.5 | 45.0 |" in md
     for png in ("success_vs_maze_size.png", "success_per_category.png"):
         assert (tmp_path / "out" / png).read_bytes()[:4] == b"\x89PNG"
 
@@ -39,6 +48,14 @@ def test_table_refuses_mixed_sizes_and_filters_by_size(tmp_path):
         p.write_text(json.dumps({"task": "pointmaze-medium-navigate", "seed": 0, "size": size,
                                  "evaluation": {"ebm": {"overall": ebm}}}))
     with pytest.raises(OGBenchInputError, match="several sizes"):
-        build_table([str(tmp_path / "**" / "results.json")], tmp_path / "out")
-    build_table([str(tmp_path / "**" / "results.json")], tmp_path / "out", size="paper")
+        table([str(tmp_path / "**" / "results.json")], tmp_path / "out")
+    table([str(tmp_path / "**" / "results.json")], tmp_path / "out", size="paper")
     assert "| pointmaze-medium-navigate | 90.0 ± 0.0 (1) |" in (tmp_path / "out" / "table.md").read_text()
+
+
+def test_table_recipe_finds_the_methods_through_the_registry(tmp_path):
+    _result(tmp_path / "runs" / "a" / "results.json", "pointmaze-medium-navigate", 0, 0.6, 0.4)
+    out = subprocess.run([sys.executable, str(RECIPES / "table.py"), f"runs=[{tmp_path}/runs/**/results.json]",
+                          f"out={tmp_path / 'out'}"], capture_output=True, text=True, check=True).stdout
+    assert "| dataset | HILP | EBM planner |" in out
+    assert "1 result files" in out

@@ -1,6 +1,6 @@
 # Evaluate a trained agent with the OGBench protocol (5 tasks x N episodes, deterministic actions).
 #   python recipes/evaluate.py checkpoint=outputs/hilp/pointmaze-medium-navigate/cpu/seed0/hilp_model.pt
-#   python recipes/evaluate.py checkpoint=<...>/ebm_model.pt 'agent_overrides=[planner.steps=3]'
+#   python recipes/evaluate.py checkpoint=<...>/ebm_model.pt 'agent_overrides=["planner.steps=3"]'
 #   python recipes/evaluate.py checkpoint=<...>/hilp_model.pt 'init_ij=[1,1]' 'goal_ij=[6,6]'
 checkpoint: ???          # a <agent>_model.pt written by train.py (the agent is read from it)
 policy: null             # null: the agent's first method (hilp: hilp | hilp_plan; ebm: ebm | hilp)

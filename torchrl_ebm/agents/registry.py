@@ -102,7 +102,8 @@ def merge_config(cls: type, overrides: dict | DictConfig | None) -> DictConfig:
     try:
         merged = OmegaConf.merge(base, overrides)
     except Exception as err:  # omegaconf's ConfigKeyError names the key
-        raise OGBenchInputError(f"agent {cls.name!r}: {str(err).splitlines()[0]}") from err
+        raise OGBenchInputError(f"agent {cls.name!r}: {str(err).splitlines()[0]} (its config fields: "
+                                f"{sorted(base.keys())}, documented in {cls.__module__})") from err
     OmegaConf.set_struct(merged, False)
     if module is not None:
         merged.module = module

@@ -111,6 +111,7 @@ class TransitionEnergy(nn.Module):
 
     def __init__(self, latent_dim: int, *, num_cells: Sequence[int] = (256, 256), activation: type = nn.SiLU):
         super().__init__()
+        self._init_kwargs = {"latent_dim": int(latent_dim), "num_cells": tuple(num_cells), "activation": activation}
         self.latent_dim = int(latent_dim)
         self.net = MLP(
             in_features=3 * latent_dim,
@@ -126,6 +127,13 @@ class TransitionEnergy(nn.Module):
 
     def forward(self, z: torch.Tensor, z_next: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([z, z_next, z_next - z], -1)).squeeze(-1)
+
+    def __reduce__(self):
+        """Pickled as its constructor arguments, ``state_dict`` (spectral norm's ``u``, ``v`` included)
+        and mode: torch refuses to pickle parametrized modules, and collectors / ``ParallelEnv``
+        workers receive policies by pickling. Nothing of the original is modified."""
+        state = {k: v.detach().clone() for k, v in self.state_dict().items()}
+        return _rebuild_energy, (type(self), self._init_kwargs, state, self.training)
 
     @property
     def has_input_grads(self) -> bool:
@@ -158,6 +166,14 @@ class TransitionEnergy(nn.Module):
     ) -> TensorDictModule:
         """This energy as a TensorDictModule ``(z, z') -> energy``."""
         return TensorDictModule(self, in_keys=list(in_keys), out_keys=[out_key])
+
+
+def _rebuild_energy(cls, init_kwargs: dict, state: dict, training: bool) -> TransitionEnergy:
+    energy = cls(**init_kwargs)
+    # assign: the tensors themselves (a collector ships a policy's structure with meta tensors, then
+    # sends its weights separately)
+    energy.load_state_dict(state, assign=True)
+    return energy.train(training)
 
 
 def composed_energy(energy: nn.Module, z_t: torch.Tensor, x: torch.Tensor, z_goal: torch.Tensor) -> torch.Tensor:

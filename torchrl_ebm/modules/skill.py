@@ -4,7 +4,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from tensordict.nn.distributions import AddStateIndependentNormalScale
 from tensordict.utils import NestedKey
 from torch import nn
@@ -73,17 +74,36 @@ def make_skill_actor(
     )
 
 
-class SkillCritic(nn.Module):
-    """An ensemble of Q(s, z, a) LN-MLPs: ``(obs, skill, action) -> [*B, E]`` (one value per member)."""
+class SkillCritic(TensorDictModuleBase):
+    """An ensemble of Q(s, z, a) LN-MLPs with the ensemble on the leading dimension (torchrl's
+    convention: ``EnsembleModule``, the vmapped critics of ``IQLLoss``; OGBench's ``ensemblize``).
 
-    def __init__(self, observation_dim, skill_dim, action_dim, *, num_cells=(512, 512, 512), ensemble_size=2):
+    Reads ``observation``, ``skill``, ``action`` from a tensordict of batch ``[*B]`` and returns a new
+    tensordict of batch ``[E, *B]`` holding ``state_action_value`` ``[E, *B, 1]`` (one value per
+    member; the members' parameters are stacked and run as batched matmuls).
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> critic = SkillCritic(2, 4, 2, num_cells=(8,), ensemble_size=3)
+        >>> td = TensorDict(observation=torch.zeros(5, 2), skill=torch.zeros(5, 4), action=torch.zeros(5, 2),
+        ...                 batch_size=[5])
+        >>> critic(td)["state_action_value"].shape
+        torch.Size([3, 5, 1])
+    """
+
+    def __init__(self, observation_dim, skill_dim, action_dim, *, num_cells=(512, 512, 512), ensemble_size=2,
+                 in_keys: Sequence[NestedKey] = ("observation", "skill", "action"),
+                 out_key: NestedKey = "state_action_value"):
         super().__init__()
+        self.in_keys, self.out_keys = list(in_keys), [out_key]
         self.ensemble = StackedEnsemble(
             lambda: ConcatInputs(make_mlp(observation_dim + skill_dim + action_dim, 1, num_cells)), ensemble_size
         )
 
-    def forward(self, observation, skill, action):
-        return self.ensemble(observation, skill, action).squeeze(-1).movedim(0, -1)
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        q = self.ensemble(*(tensordict[k] for k in self.in_keys))  # [E, *B, 1]; a missing key is a KeyError
+        return TensorDict({self.out_keys[0]: q}, batch_size=q.shape[:-1], device=tensordict.device)
 
 
 def make_skill_critic(
@@ -96,13 +116,10 @@ def make_skill_critic(
     observation_key: NestedKey = "observation",
     skill_key: NestedKey = "skill",
     action_key: NestedKey = "action",
-) -> TensorDictModule:
-    """HILP's skill critic: ``ensemble_size`` LN-MLP Q-networks, writing ``state_action_value [*B, E]``."""
-    return TensorDictModule(
-        SkillCritic(observation_dim, skill_dim, action_dim, num_cells=num_cells, ensemble_size=ensemble_size),
-        in_keys=[observation_key, skill_key, action_key],
-        out_keys=["state_action_value"],
-    )
+) -> SkillCritic:
+    """HILP's skill critic: ``ensemble_size`` LN-MLP Q-networks, ``state_action_value [E, *B, 1]``."""
+    return SkillCritic(observation_dim, skill_dim, action_dim, num_cells=num_cells, ensemble_size=ensemble_size,
+                       in_keys=[observation_key, skill_key, action_key])
 
 
 def make_skill_value(

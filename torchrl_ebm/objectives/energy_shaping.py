@@ -107,6 +107,10 @@ class EnergyShapingLoss(LossModule):
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
+    #: detached diagnostics returned beside the loss terms
+    diagnostics = ("ebm/initial_distance", "ebm/final_distance", "ebm/final_distance_fresh", "ebm/target_step",
+                   "ebm/direction_cosine", "ebm/energy_gap", "ebm/alpha", "ebm/steps", "ebm/langevin_noise",
+                   "ebm/grad_norm_first", "ebm/grad_norm_last", "ebm/replay_rows")
 
     def __init__(
         self,
@@ -173,6 +177,14 @@ class EnergyShapingLoss(LossModule):
     def in_keys(self):
         k = self.tensor_keys
         return [k.latent, k.target_latent, k.goal_latent]
+
+    @property
+    def out_keys(self) -> list[str]:
+        """The loss terms (``loss_contrastive`` / ``loss_energy_reg`` when their weights are > 0), then
+        the diagnostics: what ``forward`` writes, in the order a keyword-argument call returns them."""
+        terms = ["loss_refine"] + (["loss_contrastive"] if self.contrastive_coef > 0 else []) + (
+            ["loss_energy_reg"] if self.energy_reg_coef > 0 else [])
+        return terms + list(self.diagnostics)
 
     @property
     def alpha(self) -> torch.Tensor:

@@ -10,14 +10,9 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
 from torchrl_ebm.modules.hilbert import hilbert_value, HilbertEncoder
+from torchrl_ebm.objectives.expectile import expectile_weight
 
-__all__ = ["HilbertRepresentationLoss", "expectile_loss"]
-
-
-def expectile_loss(diff: torch.Tensor, expectile: float | torch.Tensor) -> torch.Tensor:
-    """``|tau - 1(diff < 0)| * diff^2`` (IQL's asymmetric L2), elementwise."""
-    weight = torch.where(diff >= 0, expectile, 1 - expectile)
-    return weight * diff**2
+__all__ = ["HilbertRepresentationLoss"]
 
 
 class HilbertRepresentationLoss(LossModule):
@@ -131,7 +126,7 @@ class HilbertRepresentationLoss(LossModule):
         phi = self._phi(self.encoder_network_params, torch.cat([obs, goal]))
         phi_s, phi_goal = phi.split(b, dim=1)
         v = hilbert_value(phi_s, phi_goal)  # [E, B]
-        weight = torch.where(adv >= 0, self.expectile, 1 - self.expectile)
+        weight = expectile_weight(adv, self.expectile)  # the weight from the target's advantage (HILP)
         loss = (weight * (q_members - v) ** 2).mean(-1).sum(0)
 
         v = v.detach()

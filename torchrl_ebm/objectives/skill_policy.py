@@ -11,7 +11,7 @@ from torchrl.modules import ProbabilisticActor
 from torchrl.objectives import LossModule
 
 from torchrl_ebm.modules.hilbert import HilbertEncoder
-from torchrl_ebm.objectives.hilbert_representation import expectile_loss
+from torchrl_ebm.objectives.expectile import expectile_loss
 
 __all__ = ["SkillPolicyLoss", "sample_unit_skills"]
 
@@ -38,12 +38,16 @@ class SkillPolicyLoss(LossModule):
       ``loss_actor = -E[w * log pi(a | s, z)]``.
 
     Q̄ is the Polyak target critic (``SoftUpdate``, tau 0.005); V and Q̄ are detached wherever
-    they are not the term's own network.
+    they are not the term's own network. The critic ensemble is on the leading dimension
+    (``state_action_value [E, B, 1]``, as torchrl's ``IQLLoss``); a critic returning ``[B, 1]`` is
+    an ensemble of one. The encoder is a submodule (it moves and is saved with the loss) that is
+    only read under ``no_grad``: no gradient reaches it (HILP trains it with the representation loss).
 
     Args:
         actor_network: ``ProbabilisticActor`` reading ``observation``, ``skill``.
-        qvalue_network: TensorDictModule ``(observation, skill, action) -> state_action_value [B, E]``
-            (:func:`~torchrl_ebm.modules.make_skill_critic`).
+        qvalue_network: TensorDictModule ``(observation, skill, action) -> state_action_value``,
+            ``[E, B, 1]`` for an ensemble returning a ``[E, B]`` tensordict
+            (:func:`~torchrl_ebm.modules.make_skill_critic`), or ``[B, 1]``.
         value_network: TensorDictModule ``(observation, skill) -> state_value [B, 1]``.
         encoder: the (frozen here) :class:`~torchrl_ebm.modules.HilbertEncoder`.
 
@@ -78,11 +82,14 @@ class SkillPolicyLoss(LossModule):
 
     @dataclass
     class _AcceptedKeys:
-        """Tensordict keys (``skill`` is what the networks read the sampled skill from)."""
+        """Tensordict keys (``skill`` is what the networks read the sampled skill from;
+        ``state_action_value`` / ``state_value`` what the critic / value write)."""
 
         observation: NestedKey = "observation"
         action: NestedKey = "action"
         skill: NestedKey = "skill"
+        state_action_value: NestedKey = "state_action_value"
+        state_value: NestedKey = "state_value"
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
@@ -132,8 +139,7 @@ class SkillPolicyLoss(LossModule):
         self.convert_to_functional(actor_network, "actor_network")
         self.convert_to_functional(qvalue_network, "qvalue_network", create_target_params=True)
         self.convert_to_functional(value_network, "value_network")
-        # Not registered: the encoder belongs to the representation loss; this loss only reads it.
-        self.__dict__["encoder"] = encoder
+        self.encoder = encoder  # read under no_grad only (trained by the representation loss)
         self.skill_dim = encoder.latent_dim
         self.register_buffer("expectile", torch.tensor(float(expectile)))
         self.register_buffer("temperature", torch.tensor(float(temperature)))
@@ -145,8 +151,16 @@ class SkillPolicyLoss(LossModule):
 
     @property
     def in_keys(self):
-        k = self.tensor_keys
-        return [k.observation, ("next", k.observation), k.action]
+        """What the networks read (less the skill, unless ``skills="from_batch"``), plus the next observation."""
+        k, keys = self.tensor_keys, []
+        for net in (self.actor_network, self.qvalue_network, self.value_network):
+            for key in net.in_keys:
+                if key not in keys and (key != k.skill or self.skills == "from_batch"):
+                    keys.append(key)
+        for key in (k.observation, ("next", k.observation), k.action):
+            if key not in keys:
+                keys.append(key)
+        return keys
 
     def _inputs(self, observation, skill, action=None) -> TensorDict:
         k = self.tensor_keys
@@ -156,12 +170,15 @@ class SkillPolicyLoss(LossModule):
         return td
 
     def _q(self, params, td) -> torch.Tensor:
+        """``[E, B]`` values of the critic ensemble (E = 1 for a critic without an ensemble dim)."""
         with params.to_module(self.qvalue_network):
-            return self.qvalue_network(td.copy()).get("state_action_value")
+            out = self.qvalue_network(td.copy())
+        q = out[self.tensor_keys.state_action_value]
+        return (q if out.batch_dims > td.batch_dims else q.unsqueeze(0)).squeeze(-1)
 
     def _v(self, td) -> torch.Tensor:
         with self.value_network_params.to_module(self.value_network):
-            return self.value_network(td.copy()).get("state_value").squeeze(-1)
+            return self.value_network(td.copy())[self.tensor_keys.state_value].squeeze(-1)
 
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -184,7 +201,7 @@ class SkillPolicyLoss(LossModule):
 
         cur = self._inputs(obs, skill, action)
         with torch.no_grad():
-            target_q = self._q(self.target_qvalue_network_params, cur).min(-1).values
+            target_q = self._q(self.target_qvalue_network_params, cur).min(0).values
             next_v = self._v(self._inputs(next_obs, skill))
             y = reward + self.discount * next_v
 
@@ -193,7 +210,7 @@ class SkillPolicyLoss(LossModule):
         loss_value = expectile_loss(adv_v, self.expectile).mean()
 
         q = self._q(self.qvalue_network_params, cur)
-        loss_qvalue = ((q - y.unsqueeze(-1)) ** 2).sum(-1).mean()
+        loss_qvalue = ((q - y) ** 2).sum(0).mean()
 
         adv = (target_q - v.detach()).detach()
         weight = torch.exp(self.temperature * adv).clamp_max(self.max_weight)

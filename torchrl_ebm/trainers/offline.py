@@ -137,13 +137,6 @@ class OfflineTrainer:
         self.cfg, self.run_dir, self.progress = cfg, Path(run_dir), progress
         self.agent_cls = get_agent(cfg.agent.name, cfg.agent.get("module"))
         self.agent_cfg = merge_config(self.agent_cls, cfg.agent)
-        task = cfg.task or self.agent_cls.resolve_task(self.agent_cfg)
-        if not task:
-            raise OGBenchInputError(f"agent {self.agent_cls.name!r}: no task given (task=...)")
-        self.task = get_task(task)
-        self._check_requirements()
-        self.device = resolve_device(cfg.device)
-        self.precision = autocast(str(cfg.train.precision), self.device)  # refused before anything is written
         self.seeds = None if cfg.get("seeds") is None else [int(s) for s in cfg.seeds]
         if self.seeds is not None:
             if not self.seeds or len(set(self.seeds)) != len(self.seeds):
@@ -151,6 +144,17 @@ class OfflineTrainer:
             if not self.agent_cls.stackable:
                 raise OGBenchInputError(f"agent {self.agent_cls.name!r} cannot train several seeds as one vmapped "
                                         f"model (its loss draws random numbers); run one seed per process")
+        for field, needed in self.agent_cls.requires.items():
+            if not self.agent_cfg.get(field):
+                raise OGBenchInputError(f"agent {self.agent_cls.name!r} needs agent.{field}=<{needed}_model.pt> "
+                                        f"(train it with agent={needed})")
+        task = cfg.task or self.agent_cls.resolve_task(self.agent_cfg)
+        if not task:
+            raise OGBenchInputError(f"agent {self.agent_cls.name!r}: no task given (task=...)")
+        self.task = get_task(task)
+        self._check_requirements()
+        self.device = resolve_device(cfg.device)
+        self.precision = autocast(str(cfg.train.precision), self.device)  # refused before anything is written
 
     # --- setup ---------------------------------------------------------------------------
     def _check_requirements(self) -> None:
@@ -158,9 +162,6 @@ class OfflineTrainer:
         self.required = {}
         for field, needed in self.agent_cls.requires.items():
             path = self.agent_cfg.get(field)
-            if not path:
-                raise OGBenchInputError(f"agent {self.agent_cls.name!r} needs agent.{field}=<{needed}_model.pt> "
-                                        f"(train it with agent={needed})")
             blob = read_agent_file(path)
             if blob["agent"] != needed:
                 raise OGBenchInputError(f"agent.{field}={path} is a {blob['agent']!r} model, expected {needed!r}")
@@ -210,7 +211,7 @@ class OfflineTrainer:
                 f"{path}: this checkpoint was written with a different config (task/seed/data/agent/batch size/"
                 f"precision); resume with the original config, pass train.resume=false to start over, or choose "
                 f"another hydra.run.dir")
-        checkpoint.load(path, components=[c for c in checkpoint.components if c != "run"])
+        checkpoint.load(path)
         print(f"resumed from {path} at step {saved.values['step']}")
         return int(saved.values["step"])
 
