@@ -160,3 +160,23 @@ def test_goal_radius_setting():
     assert resolve_goal_radius(None, 12.5) is None and resolve_goal_radius(3, 12.5) == 3.0
     with pytest.raises(OGBenchInputError, match="goal_radius"):
         resolve_goal_radius("near", 1.0)
+
+
+def test_training_time_evaluation_agrees_with_evaluating_the_saved_model(cfg, compose_cfg, data_dir, tmp_path):
+    """Evaluation runs in eval mode: it does not change the model (no spectral-norm power iterations), so
+    results.json and recipes/evaluate.py report the same on the same checkpoint and episodes."""
+    from torchrl_ebm.agents import OfflineData
+
+    c = cfg("eval.episodes_per_task=2", "eval.max_episode_steps=15")
+    results = train(c, tmp_path / "run", progress=False)
+    model = tmp_path / "run" / "ebm_model.pt"
+    out = evaluate_checkpoint(compose_cfg("evaluate", [f"checkpoint={model}", "episodes_per_task=2",
+                                                       "max_episode_steps=15", f"output={tmp_path / 'e.json'}"]))
+    for key in ("per_task", "episode_lengths", "env_steps"):
+        assert out[key] == results["final"]["ebm"][key], key
+    agent = load_agent(model)
+    data = OfflineData.for_training(agent.task, batch_size=c.train.batch_size,
+                                    goal_sampling=EBMAgent.goal_sampling(agent.config), data_dir=str(data_dir),
+                                    cache_dir=str(tmp_path / "cache"), generate_if_missing=False)
+    extras = agent.evaluation_extras(data, seed=c.seed)
+    assert extras["basin"] == results["final"]["basin"] and extras["planner"] == results["final"]["planner"]

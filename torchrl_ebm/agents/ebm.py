@@ -206,13 +206,6 @@ class EBMAgent(Agent):
     def loss(self, batch: TensorDictBase) -> TensorDictBase:
         return self.loss_module(batch)
 
-    def validation_loss(self, batch: TensorDictBase) -> TensorDictBase:
-        replay, self.loss_module.replay_buffer = self.loss_module.replay_buffer, None  # neither read nor fed
-        try:
-            return super().validation_loss(batch)
-        finally:
-            self.loss_module.replay_buffer = replay
-
     def make_optimizer(self, params=None) -> torch.optim.Optimizer:
         if params is not None:
             raise OGBenchInputError("the energy model's optimizer has two parameter groups (network, log-alpha); "

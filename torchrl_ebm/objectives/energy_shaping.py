@@ -46,7 +46,9 @@ class EnergyShapingLoss(LossModule):
     earlier rows with their final refined candidates adds ``replay_fraction * B`` rows per
     batch that start from those stored candidates (EBT's ``CausalReplayBuffer``: rows appended,
     trained like fresh rows); it lives on the energy network's device at construction (build the
-    loss after moving the network: no host copy per step on a GPU).
+    loss after moving the network: no host copy per step on a GPU), is part of the loss's
+    ``state_dict``, and is only read and fed in training mode: ``loss.eval()`` (validation) computes
+    the loss on the batch's own rows and leaves the buffer as it was.
 
     Optional terms (off by default): ``contrastive_coef`` * softplus(E_data - E_neg), a logistic
     contrastive loss with data pairs ``E(z_t, z_target)`` low and the detached final candidates
@@ -213,7 +215,7 @@ class EnergyShapingLoss(LossModule):
     def _with_replay(self, z_t, z_target, z_goal, x0):
         """Append replayed rows (their own context, their stored final candidate as the start)."""
         n_replay = int(round(self.replay_fraction * z_t.shape[0]))
-        if self.replay_buffer is None or n_replay == 0 or len(self.replay_buffer) < n_replay:
+        if not self.training or self.replay_buffer is None or n_replay == 0 or len(self.replay_buffer) < n_replay:
             return z_t, z_target, z_goal, x0, 0
         old = self.replay_buffer.sample(n_replay).to(z_t.device)
         return (torch.cat([z_t, old["z_t"]]), torch.cat([z_target, old["z_target"]]),
@@ -252,7 +254,7 @@ class EnergyShapingLoss(LossModule):
             with torch.no_grad():
                 e_last = self.energy_fn(z_t, z_goal)(final)
 
-        if self.replay_buffer is not None:
+        if self.training and self.replay_buffer is not None:
             fresh = slice(0, b)
             self.replay_buffer.extend(TensorDict({
                 "z_t": z_t[fresh], "z_target": z_target[fresh], "z_goal": z_goal[fresh], "candidate": final[fresh],

@@ -48,15 +48,28 @@ def evaluate_agent(agent: Agent, data: OfflineData, *, episodes_per_task: int, s
                    progress: bool = True) -> dict:
     """Every evaluation policy of ``agent`` on the task's evaluation tasks (OGBench protocol, through
     :func:`~torchrl_ebm.evaluation.evaluate_goal_policy`, the same episodes for each), then the
-    agent's :meth:`~torchrl_ebm.agents.Agent.evaluation_extras`. Runs in a forked RNG: evaluating
-    never changes the training's random stream."""
-    with torch.random.fork_rng():
+    agent's :meth:`~torchrl_ebm.agents.Agent.evaluation_extras`. Runs in eval mode and in a forked
+    RNG: evaluating changes neither the model nor the training's random stream, and gives what
+    ``recipes/evaluate.py`` gives on the saved model."""
+    with torch.random.fork_rng(), _eval_mode(agent):
         out = {}
         for name, policy in agent.policies(data, methods):
             out[name] = evaluate_goal_policy(policy, agent.task, episodes_per_task=episodes_per_task, seed=seed,
                                              max_episode_steps=max_episode_steps, progress=progress)
         out.update(agent.evaluation_extras(data, seed=seed))
     return out
+
+
+@contextlib.contextmanager
+def _eval_mode(module: torch.nn.Module):
+    """``module.eval()`` inside, its previous mode restored after: validation and evaluation never
+    change the model (no spectral-norm power iterations, no replay-buffer writes)."""
+    training = module.training
+    module.eval()
+    try:
+        yield module
+    finally:
+        module.train(training)
 
 
 def update_step(agent: Agent, optimizer: torch.optim.Optimizer, precision=contextlib.nullcontext):
@@ -286,7 +299,7 @@ class OfflineTrainer:
         update = update_step(agent, optimizer, self.precision)
 
         def validate():
-            with torch.random.fork_rng():
+            with torch.random.fork_rng(), _eval_mode(agent):
                 val = MetricMeans()
                 for _ in range(cfg.train.val_batches):
                     batch = agent.prepare(data.val_buffer.sample().to(device))
