@@ -80,7 +80,7 @@ def test_transforms_see_goals():
 def test_on_generated_dataset(small_navigate, data_dir, tmp_path):
     ds = OGBenchExperienceReplay("pointmaze-medium-navigate", data_dir=data_dir, root=tmp_path)
     torch.manual_seed(2)
-    rb = GoalConditionedReplayBuffer(storage=ds._storage, batch_size=1024)
+    rb = GoalConditionedReplayBuffer(storage=ds.storage, batch_size=1024)
     b = rb.sample()
     traj = ds[:]["traj_id"]
     # value goals: 20% current, 50% same trajectory (future), 30% random over the dataset

@@ -5,16 +5,137 @@ import contextlib
 
 import torch
 from tensordict.utils import NestedKey
+from tensordict import TensorDictBase
 from torchrl.data.replay_buffers import TensorDictReplayBuffer
+from torchrl.envs import Transform
 
 from torchrl_ebm.data.goal_sampling import GoalSampling, sample_goal_indices, trajectory_final_index
 from torchrl_ebm.errors import OGBenchInputError
 
-__all__ = ["GoalConditionedReplayBuffer", "OGBENCH_VALUE_GOALS", "OGBENCH_ACTOR_GOALS", "HILP_VALUE_GOALS"]
+__all__ = ["GoalConditionedReplayBuffer", "GoalRelabel", "OGBENCH_VALUE_GOALS", "OGBENCH_ACTOR_GOALS", "HILP_VALUE_GOALS"]
 
 OGBENCH_VALUE_GOALS = GoalSampling(p_current=0.2, p_trajectory=0.5, p_random=0.3, geometric=True)
 OGBENCH_ACTOR_GOALS = GoalSampling(p_current=0.0, p_trajectory=1.0, p_random=0.0, geometric=False)
 HILP_VALUE_GOALS = GoalSampling(p_current=0.0, p_trajectory=0.625, p_random=0.375, geometric=True)
+
+
+class GoalRelabel(Transform):
+    """Attaches goals to sampled TED rows that carry their storage ``index`` (what
+    :meth:`torchrl.data.TensorDictReplayBuffer.sample` returns); :class:`GoalConditionedReplayBuffer`
+    builds and applies it, with the same keyword arguments.
+
+    Args:
+        storage: the buffer's storage (trajectories in contiguous rows); goal, actor-goal and target
+            observations are read from it by row, and the end-of-trajectory column once, in chunks
+            of ``chunk_rows`` rows (memory stays bounded on multi-million-row datasets).
+    """
+
+    def __init__(
+        self,
+        storage,
+        *,
+        value_goals: GoalSampling = OGBENCH_VALUE_GOALS,
+        actor_goals: GoalSampling | None = OGBENCH_ACTOR_GOALS,
+        reward_at_goal: float = 0.0,
+        reward_elsewhere: float = -1.0,
+        observation_key: NestedKey = "observation",
+        goal_key: NestedKey = "goal",
+        actor_goal_key: NestedKey = "actor_goal",
+        end_key: NestedKey = ("next", "done"),
+        target_offset: int | None = None,
+        cap_target_at_goal: bool = True,
+        target_key: NestedKey = "target_observation",
+        generator: torch.Generator | None = None,
+        index_key: NestedKey = "index",
+        chunk_rows: int = 1 << 18,
+    ):
+        super().__init__(in_keys=[index_key], out_keys=[goal_key])
+        if value_goals is None:
+            raise OGBenchInputError("value_goals must be a GoalSampling (the value goal is always drawn)")
+        if target_offset is not None and int(target_offset) < 1:
+            raise OGBenchInputError(f"target_offset must be >= 1, got {target_offset}")
+        self.storage = storage
+        self.target_offset = None if target_offset is None else int(target_offset)
+        self.cap_target_at_goal = bool(cap_target_at_goal)
+        self.value_goals, self.actor_goals = value_goals, actor_goals
+        self.reward_at_goal, self.reward_elsewhere = float(reward_at_goal), float(reward_elsewhere)
+        self.observation_key, self.goal_key, self.actor_goal_key = observation_key, goal_key, actor_goal_key
+        self.end_key, self.target_key, self.index_key = end_key, target_key, index_key
+        self.generator = generator
+        self.chunk_rows = int(chunk_rows)
+        self._final_index_cache: tuple[int, torch.Tensor] | None = None
+
+    def final_index(self) -> torch.Tensor:
+        """``[N]`` long: the last row of each row's trajectory (cached per storage length)."""
+        n = len(self.storage)
+        if self._final_index_cache is None or self._final_index_cache[0] != n:
+            ends = [self.storage[a:min(a + self.chunk_rows, n)].get(self.end_key) for a in range(0, n, self.chunk_rows)]
+            end = torch.cat([e.reshape(e.shape[0], -1)[:, 0] for e in ends]) if ends else torch.zeros(0, dtype=torch.bool)
+            self._final_index_cache = (n, trajectory_final_index(end.cpu()))
+        return self._final_index_cache[1]
+
+    def target_rows(self, index: torch.Tensor, final: torch.Tensor, goal_index: torch.Tensor) -> torch.Tensor:
+        """Rows whose *next* observation is ``s_{t + k}``, capped at the trajectory end and (when
+        ``cap_target_at_goal``) at a future goal of the same trajectory, so the target never lies
+        beyond the goal."""
+        row = torch.minimum(index + self.target_offset - 1, final)
+        if self.cap_target_at_goal:
+            ahead = (goal_index > index) & (goal_index <= final)
+            row = torch.where(ahead, torch.minimum(row, goal_index - 1), row)
+        return row
+
+    def forward(self, data: TensorDictBase) -> TensorDictBase:
+        index = data.get(self.index_key).reshape(-1).cpu()
+        final = self.final_index()[index]
+        n = len(self.storage)
+        goal_index = sample_goal_indices(index, final, n, self.value_goals, generator=self.generator)
+        actor_index = None
+        if self.actor_goals is not None:
+            actor_index = sample_goal_indices(index, final, n, self.actor_goals, generator=self.generator)
+        target_row = self.target_rows(index, final, goal_index) if self.target_offset is not None else None
+        # one read of every row needed (value goals, actor goals, targets)
+        parts = [goal_index] + [r for r in (actor_index, target_row) if r is not None]
+        rows = self.storage[torch.cat(parts)]
+        b = index.shape[0]
+        device = data.device
+        goal = rows[:b].get(self.observation_key)
+        with data.unlock_() if data.is_locked else contextlib.nullcontext():
+            self._relabel(data, index, goal_index, goal, device)
+            offset = b
+            if actor_index is not None:
+                data.set(self.actor_goal_key, _to(rows[offset:offset + b].get(self.observation_key), device))
+                data.set("actor_goal_index", _to(actor_index, device))
+                offset += b
+            if target_row is not None:
+                data.set(self.target_key, _to(rows[offset:offset + b].get(_next(self.observation_key)), device))
+                data.set("target_index", _to(target_row, device))
+        return data
+
+    def _relabel(self, data, index, goal_index, goal, device) -> None:
+        device = device if device is not None else goal.device
+        success = (goal_index == index).to(device).unsqueeze(-1)
+        reward = torch.where(
+            success,
+            torch.tensor(self.reward_at_goal, device=device),
+            torch.tensor(self.reward_elsewhere, device=device),
+        ).float()
+        truncated = data.get(("next", "truncated"), None)
+        done = success if truncated is None else success | truncated.bool()
+        goal = goal.to(device)
+        data.set(self.goal_key, goal)
+        data.set(_next(self.goal_key), goal)
+        data.set("goal_index", goal_index.to(device))
+        data.set(("next", "reward"), reward)
+        data.set(("next", "terminated"), success)
+        data.set(("next", "done"), done)
+
+
+def _next(key: NestedKey) -> tuple:
+    return ("next", *key) if isinstance(key, tuple) else ("next", key)
+
+
+def _to(tensor: torch.Tensor, device) -> torch.Tensor:
+    return tensor if device is None else tensor.to(device)
 
 
 class GoalConditionedReplayBuffer(TensorDictReplayBuffer):
@@ -33,7 +154,13 @@ class GoalConditionedReplayBuffer(TensorDictReplayBuffer):
     - ``("next", "terminated") = (g == i)`` and ``("next", "done") = terminated | truncated``,
       so bootstrapping stops exactly at the goal.
 
-    Goals are written before the buffer's transforms run, so transforms see them.
+    The relabelling is a transform, :class:`GoalRelabel`, applied in :meth:`sample` to what
+    :class:`~torchrl.data.TensorDictReplayBuffer` returns (its public ``index`` key says where each
+    row came from) and followed by the ``transform`` given here, which therefore sees the goals. It
+    cannot be one of the buffer's own transforms, nor a sampler: torchrl runs a buffer's
+    transforms before it attaches the sampled indices (they see rows, not where they came from),
+    and samplers choose indices without seeing data. Goal, actor-goal and target rows are read
+    through the storage's public indexing.
 
     Keyword Args:
         value_goals: :class:`GoalSampling` for ``goal`` (default: OGBench's value goals).
@@ -53,7 +180,7 @@ class GoalConditionedReplayBuffer(TensorDictReplayBuffer):
         generator: a :class:`torch.Generator` for the goal draws (default: the global RNG).
         **kwargs (Any): forwarded to :class:`~torchrl.data.TensorDictReplayBuffer`: ``storage``
             (a storage holding TED transitions, trajectories in contiguous rows, e.g.
-            ``OGBenchExperienceReplay(...)._storage``), ``sampler``, ``batch_size``,
+            ``OGBenchExperienceReplay(...).storage``), ``sampler``, ``batch_size``,
             ``transform``, ``prefetch``, ...
 
     Examples:
@@ -89,97 +216,29 @@ class GoalConditionedReplayBuffer(TensorDictReplayBuffer):
         generator: torch.Generator | None = None,
         **kwargs,
     ):
+        storage = kwargs.get("storage")
+        if storage is None:
+            raise OGBenchInputError("GoalConditionedReplayBuffer needs storage=... (the TED transitions)")
+        self.relabel = GoalRelabel(storage, value_goals=value_goals, actor_goals=actor_goals,
+                                   reward_at_goal=reward_at_goal, reward_elsewhere=reward_elsewhere,
+                                   observation_key=observation_key, goal_key=goal_key, actor_goal_key=actor_goal_key,
+                                   end_key=end_key, target_offset=target_offset, cap_target_at_goal=cap_target_at_goal,
+                                   target_key=target_key, generator=generator)
+        self.goal_transform = kwargs.pop("transform", None)  # runs after the relabelling: it sees the goals
         super().__init__(**kwargs)
-        if target_offset is not None and int(target_offset) < 1:
-            raise OGBenchInputError(f"target_offset must be >= 1, got {target_offset}")
-        self.target_offset = None if target_offset is None else int(target_offset)
-        self.cap_target_at_goal = bool(cap_target_at_goal)
-        self.target_key = target_key
-        self.value_goals = value_goals
-        self.actor_goals = actor_goals
-        self.reward_at_goal = float(reward_at_goal)
-        self.reward_elsewhere = float(reward_elsewhere)
-        self.observation_key = observation_key
-        self.goal_key = goal_key
-        self.actor_goal_key = actor_goal_key
-        self.end_key = end_key
-        self.generator = generator
-        self._final_index_cache: tuple[int, torch.Tensor] | None = None
 
-    @staticmethod
-    def _next(key: NestedKey) -> tuple:
-        return ("next", *key) if isinstance(key, tuple) else ("next", key)
+    def sample(self, batch_size: int | None = None, return_info: bool = False, **kwargs):
+        """A batch of sampled rows with their goals (see the class docstring), then ``transform``."""
+        data, info = super().sample(batch_size, return_info=True, **kwargs)
+        data = self.relabel(data)
+        if self.goal_transform is not None:
+            data = self.goal_transform(data)
+        return (data, info) if return_info else data
 
     def final_index(self) -> torch.Tensor:
-        """``[N]`` long: the last row of each row's trajectory (cached per storage length)."""
-        n = len(self._storage)
-        if self._final_index_cache is None or self._final_index_cache[0] != n:
-            end = self._column(self.end_key)[:n].reshape(n, -1)[:, 0]
-            self._final_index_cache = (n, trajectory_final_index(end.cpu()))
-        return self._final_index_cache[1]
+        """``[N]`` long: the last row of each row's trajectory."""
+        return self.relabel.final_index()
 
-    def _column(self, key: NestedKey) -> torch.Tensor:
-        content = getattr(self._storage, "_storage", None)
-        if content is not None and hasattr(content, "get"):
-            return content.get(key)
-        return self._storage[: len(self._storage)].get(key)
-
-    def _sample(self, batch_size: int):
-        with self._replay_lock, self._write_lock:
-            index, info = self._sampler.sample(self._storage, batch_size)
-            info["index"] = index
-            data = self._storage.get(index)
-            index = torch.as_tensor(index).reshape(-1).cpu()
-            final = self.final_index()[index]
-            n = len(self._storage)
-            observations = self._column(self.observation_key)
-            goal_index = sample_goal_indices(index, final, n, self.value_goals, generator=self.generator)
-            actor_index = None
-            if self.actor_goals is not None:
-                actor_index = sample_goal_indices(index, final, n, self.actor_goals, generator=self.generator)
-            goal = observations[goal_index.to(observations.device)]
-            actor_goal = observations[actor_index.to(observations.device)] if actor_index is not None else None
-            target = target_row = None
-            if self.target_offset is not None:
-                target_row = self.target_rows(index, final, goal_index)
-                next_observations = self._column(self._next(self.observation_key))
-                target = next_observations[target_row.to(next_observations.device)]
-        data = self._collate_fn(data)
-        with data.unlock_() if data.is_locked else contextlib.nullcontext():
-            self._relabel(data, index, goal_index, goal, actor_index, actor_goal)
-            if target is not None:
-                data.set(self.target_key, target)
-                data.set("target_index", target_row.to(target.device))
-            if self._transform is not None and len(self._transform):
-                data = self._transform(data)
-        return data, info
-
-    def target_rows(self, index: torch.Tensor, final: torch.Tensor, goal_index: torch.Tensor) -> torch.Tensor:
-        """Rows whose *next* observation is ``s_{t + k}``, capped at the trajectory end and (when
-        ``cap_target_at_goal``) at a future goal of the same trajectory, so the target never lies
-        beyond the goal."""
-        row = torch.minimum(index + self.target_offset - 1, final)
-        if self.cap_target_at_goal:
-            ahead = (goal_index > index) & (goal_index <= final)
-            row = torch.where(ahead, torch.minimum(row, goal_index - 1), row)
-        return row
-
-    def _relabel(self, data, index, goal_index, goal, actor_index, actor_goal) -> None:
-        device = data.device if data.device is not None else goal.device
-        success = (goal_index == index).to(device).unsqueeze(-1)
-        reward = torch.where(
-            success,
-            torch.tensor(self.reward_at_goal, device=device),
-            torch.tensor(self.reward_elsewhere, device=device),
-        ).float()
-        truncated = data.get(("next", "truncated"), None)
-        done = success if truncated is None else success | truncated.bool()
-        data.set(self.goal_key, goal)
-        data.set(self._next(self.goal_key), goal)
-        data.set("goal_index", goal_index.to(device))
-        data.set(("next", "reward"), reward)
-        data.set(("next", "terminated"), success)
-        data.set(("next", "done"), done)
-        if actor_goal is not None:
-            data.set(self.actor_goal_key, actor_goal)
-            data.set("actor_goal_index", actor_index.to(device))
+    def target_rows(self, index, final, goal_index) -> torch.Tensor:
+        """See :meth:`GoalRelabel.target_rows`."""
+        return self.relabel.target_rows(index, final, goal_index)
