@@ -49,6 +49,8 @@ def make_mlp(
         raise ValueError(f"activation must be one of {sorted(_ACTIVATIONS)}, got {activation!r}")
     num_cells = [int(c) for c in num_cells]
     act = _ACTIVATIONS[activation]
+    # the output layer is a FullPrecisionLinear: float32 outputs under mixed precision
+    layers = {"layer_class": _linear, "layer_kwargs": [{} for _ in num_cells] + [{"full_precision": True}]}
     if layer_norm and num_cells:
         widths = num_cells + ([out_features] if activate_last_layer else [])
         net = MLP(
@@ -59,6 +61,7 @@ def make_mlp(
             activation_class=nn.LayerNorm,
             activation_kwargs=[{"normalized_shape": w, "eps": 1e-6} for w in widths],  # flax LayerNorm eps
             activate_last_layer=activate_last_layer,
+            **layers,
         )
     else:
         net = MLP(
@@ -67,14 +70,20 @@ def make_mlp(
             num_cells=num_cells,
             activation_class=act,
             activate_last_layer=activate_last_layer,
+            **layers,
         )
     xavier_uniform_init_(net)
     last = [m for m in net.modules() if isinstance(m, nn.Linear)][-1]
-    last.__class__ = FullPrecisionLinear  # same parameters; float32 under mixed precision
     if final_init_scale is not None:
         with torch.no_grad():
             last.weight.mul_(final_init_scale)
     return net
+
+
+def _linear(in_features: int, out_features: int, bias: bool = True, device=None, dtype=None,
+            full_precision: bool = False) -> nn.Linear:
+    cls = FullPrecisionLinear if full_precision else nn.Linear
+    return cls(in_features, out_features, bias=bias, device=device, dtype=dtype)
 
 
 def xavier_uniform_init_(module: nn.Module) -> nn.Module:
