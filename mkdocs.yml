@@ -39,6 +39,7 @@ nav:
   - Quickstart: quickstart.md
   - Concepts: concepts.md
   - Using the modules in your own pipeline: usage.md
+  - Your own agent: agents.md
   - Data and environments: data.md
   - HILP: hilp.md
   - Energy model: ebm.md
@@ -54,3 +55,5 @@ nav:
       - torchrl_ebm.planning: api/planning.md
       - torchrl_ebm.evaluation: api/evaluation.md
       - torchrl_ebm.viz: api/viz.md
+      - torchrl_ebm.agents: api/agents.md
+      - torchrl_ebm.trainers: api/trainers.md

@@ -10,7 +10,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 API = ROOT / "docs" / "api"
 DIRECTIVE = re.compile(r"^:::\s+(\S+)", re.MULTILINE)
-SUBPACKAGES = ("data", "envs", "modules", "objectives", "planning", "evaluation", "viz")
+SUBPACKAGES = ("data", "envs", "modules", "objectives", "planning", "evaluation", "viz", "agents", "trainers")
 
 
 def _identifiers(page: Path) -> list[str]:
@@ -57,3 +57,44 @@ def test_api_page_covers_all_exports(name):
     documented = {i.rsplit(".", 1)[1] for i in _identifiers(API / f"{name}.md")}
     missing = [n for n in module.__all__ if n not in documented]
     assert not missing, f"docs/api/{name}.md lacks ::: blocks for {missing}"
+
+
+def _commands(recipe: str):
+    """``(page, argv)`` of every ``python recipes/<recipe>.py ...`` line of the README's and docs' bash blocks."""
+    import shlex
+
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        inside = False
+        for line in page.read_text().splitlines():
+            if line.startswith("```"):
+                inside = line.strip() in ("```bash", "```sh")
+                continue
+            line = line.split(" #", 1)[0].strip().rstrip("\\").strip()
+            if inside and line.startswith(f"python recipes/{recipe}.py"):
+                yield page.name, shlex.split(line)[2:]
+
+
+def test_every_recipe_named_in_the_docs_exists():
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        for name in re.findall(r"python recipes/(\w+)\.py", page.read_text()):
+            assert (ROOT / "recipes" / f"{name}.py").is_file(), f"{page.name}: recipes/{name}.py does not exist"
+
+
+@pytest.mark.parametrize("recipe", ["train", "evaluate", "pipeline", "benchmark", "table", "generate_dataset"])
+def test_the_documented_commands_compose(recipe, compose_cfg):
+    """Every documented command line's overrides name fields its config has (hydra composes it)."""
+    checked = 0
+    for page, argv in _commands(recipe):
+        if "-m" in argv or any("searchpath" in a for a in argv):
+            continue  # a sweep, or a config folder of the user's own
+        name = recipe
+        if "--config-name" in argv:
+            i = argv.index("--config-name")
+            name, argv = argv[i + 1], argv[:i] + argv[i + 2:]
+        overrides = [a for a in argv if not a.startswith("-") and not a.startswith("hydra.")]
+        try:
+            compose_cfg(name, overrides)
+        except Exception as err:  # noqa: BLE001  (report the page and the command)
+            raise AssertionError(f"{page}: python recipes/{recipe}.py {' '.join(argv)}: {err}") from err
+        checked += 1
+    assert checked > 0 or recipe in ("generate_dataset",)

@@ -5,6 +5,7 @@ from torchrl_ebm.data.dataset import OGBenchExperienceReplay
 from torchrl_ebm.data.generation import dataset_paths, default_data_dir, generate_dataset
 from torchrl_ebm.data.goal_buffer import (
     GoalConditionedReplayBuffer,
+    GoalRelabel,
     HILP_VALUE_GOALS,
     OGBENCH_ACTOR_GOALS,
     OGBENCH_VALUE_GOALS,
@@ -26,6 +27,7 @@ register_dataset("ogbench", OGBenchExperienceReplay, replace=True)
 __all__ = [
     "OGBenchExperienceReplay",
     "GoalConditionedReplayBuffer",
+    "GoalRelabel",
     "GoalSampling",
     "ValueGuidedRelabel",
     "value_guided_subgoal",

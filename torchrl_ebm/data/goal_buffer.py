@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import contextlib
+import inspect
 
 import torch
 from tensordict.utils import NestedKey
@@ -199,32 +200,13 @@ class GoalConditionedReplayBuffer(TensorDictReplayBuffer):
         torch.Size([4, 1])
     """
 
-    def __init__(
-        self,
-        *,
-        value_goals: GoalSampling = OGBENCH_VALUE_GOALS,
-        actor_goals: GoalSampling | None = OGBENCH_ACTOR_GOALS,
-        reward_at_goal: float = 0.0,
-        reward_elsewhere: float = -1.0,
-        observation_key: NestedKey = "observation",
-        goal_key: NestedKey = "goal",
-        actor_goal_key: NestedKey = "actor_goal",
-        end_key: NestedKey = ("next", "done"),
-        target_offset: int | None = None,
-        cap_target_at_goal: bool = True,
-        target_key: NestedKey = "target_observation",
-        generator: torch.Generator | None = None,
-        **kwargs,
-    ):
+    def __init__(self, *, transform=None, **kwargs):
         storage = kwargs.get("storage")
         if storage is None:
             raise OGBenchInputError("GoalConditionedReplayBuffer needs storage=... (the TED transitions)")
-        self.relabel = GoalRelabel(storage, value_goals=value_goals, actor_goals=actor_goals,
-                                   reward_at_goal=reward_at_goal, reward_elsewhere=reward_elsewhere,
-                                   observation_key=observation_key, goal_key=goal_key, actor_goal_key=actor_goal_key,
-                                   end_key=end_key, target_offset=target_offset, cap_target_at_goal=cap_target_at_goal,
-                                   target_key=target_key, generator=generator)
-        self.goal_transform = kwargs.pop("transform", None)  # runs after the relabelling: it sees the goals
+        goal_args = {k: kwargs.pop(k) for k in list(kwargs) if k in _GOAL_ARGS}  # GoalRelabel's keywords
+        self.relabel = GoalRelabel(storage, **goal_args)
+        self.goal_transform = transform  # runs after the relabelling: it sees the goals
         super().__init__(**kwargs)
 
     def sample(self, batch_size: int | None = None, return_info: bool = False, **kwargs):
@@ -242,3 +224,7 @@ class GoalConditionedReplayBuffer(TensorDictReplayBuffer):
     def target_rows(self, index, final, goal_index) -> torch.Tensor:
         """See :meth:`GoalRelabel.target_rows`."""
         return self.relabel.target_rows(index, final, goal_index)
+
+
+_GOAL_ARGS = frozenset(p for p, v in inspect.signature(GoalRelabel.__init__).parameters.items()
+                       if v.kind is inspect.Parameter.KEYWORD_ONLY and p not in ("index_key", "chunk_rows"))
