@@ -116,12 +116,16 @@ class StackedEnsemble(nn.Module):
         self.size = size
         self.use_vmap = use_vmap
         self.params = TensorDict.from_modules(*members, as_module=True)
-        # A parameter-free skeleton the stacked parameters are swapped into (not a submodule,
-        # so its placeholder tensors are neither trained nor saved).
-        object.__setattr__(self, "_skeleton", members[0].to("meta"))
+        # A parameter-free skeleton the stacked parameters are swapped into, held in a plain list
+        # (not a submodule, so its placeholder tensors are neither trained, moved nor saved).
+        self._skeletons = [members[0].to("meta")]
         self._inference_members: dict[int, tuple[int, nn.Module]] = {}
         self._first_key = next(iter(self.params.keys(True, True)))
         self._program = _batched_program(self._skeleton) if batched_layers else None
+
+    @property
+    def _skeleton(self) -> nn.Module:
+        return self._skeletons[0]
 
     def _call_member(self, params: TensorDict, *inputs: torch.Tensor) -> torch.Tensor:
         with params.to_module(self._skeleton):

@@ -85,7 +85,9 @@ class SeedStack(nn.Module):
                                if isinstance(per_copy[0].get(k), TensorDictBase)), key=lambda kv: len(kv[0]))
         self._build()
         self._targets = [(k, _online_key(k)) for k in self._names if _is_target_key(k)]
-        object.__setattr__(self, "template", copies[0])
+        # held in a plain list, not as a submodule: its tensors are the stacked ones, swapped in per
+        # call, and as a submodule they would appear twice in parameters() and state_dict()
+        self._template = [copies[0]]
         self.fn = fn
 
     def _build(self) -> None:
@@ -105,6 +107,11 @@ class SeedStack(nn.Module):
         out = super().load_state_dict(state_dict, strict=strict, assign=assign)
         self._build()  # with assign=True the stacked tensors are new objects
         return out
+
+    @property
+    def template(self) -> nn.Module:
+        """The first copy: the module each seed's parameters are swapped into."""
+        return self._template[0]
 
     def forward(self, batch: TensorDictBase) -> TensorDictBase:
         def one_seed(params, data):
