@@ -87,8 +87,8 @@ def toy_files(root: Path) -> Path:
     return root / "config"
 
 
-def recipe(name: str, *args: str) -> str:
-    done = subprocess.run([sys.executable, str(RECIPES / name), *args], capture_output=True, text=True)
+def recipe(name: str, *args: str, cwd: Path) -> str:
+    done = subprocess.run([sys.executable, str(RECIPES / name), *args], capture_output=True, text=True, cwd=cwd)
     assert done.returncode == 0, done.stderr[-3000:]
     return done.stdout
 
@@ -99,7 +99,7 @@ def test_a_new_agent_is_one_file_and_one_config(small_navigate, data_dir, tmp_pa
     recipe("train.py", "agent=toy", f"hydra.searchpath=[file://{config_dir}]", "size=tiny", "train.steps=30",
            "train.val_interval=10", "train.log_interval=10", "eval.episodes_per_task=1", "eval.max_episode_steps=10",
            f"data.data_dir={data_dir}", f"data.cache_dir={tmp_path / 'cache'}", "data.generate_if_missing=false",
-           f"hydra.run.dir={run}")
+           f"hydra.run.dir={run}", cwd=tmp_path)
     results = json.loads((run / "results.json").read_text())
     assert results["agent"] == "toy" and results["steps"] == 30 and set(results["final"]) == {"toy"}
     losses = [float(r.split(",")[-1]) for r in (run / "logs" / "scalars" / "loss_bc.csv").read_text().split()]
@@ -109,14 +109,14 @@ def test_a_new_agent_is_one_file_and_one_config(small_navigate, data_dir, tmp_pa
     assert type(agent).__name__ == "ToyAgent" and agent.step == 30 and list(agent.config.hidden) == [32, 32]
     assert "toy" in list_agents() and method_names()["toy"] == "Toy GCBC"
     out = recipe("evaluate.py", f"checkpoint={run / 'toy_model.pt'}", "episodes_per_task=2", "max_episode_steps=10",
-                 f"output={tmp_path / 'eval.json'}")
+                 f"output={tmp_path / 'eval.json'}", cwd=tmp_path)
     saved = json.loads((tmp_path / "eval.json").read_text())
     assert saved["agent"] == "toy" and saved["policy"] == "toy" and '"overall"' in out
     # and several seeds in one vmapped run, through the same trainer
     recipe("train.py", "agent=toy", f"hydra.searchpath=[file://{config_dir}]", "size=tiny", "train.steps=5",
            "train.val_interval=0", "eval.episodes_per_task=1", "eval.max_episode_steps=5", "seeds=[0,1]",
            f"data.data_dir={data_dir}", f"data.cache_dir={tmp_path / 'cache'}", "data.generate_if_missing=false",
-           f"hydra.run.dir={tmp_path / 'seeds'}", "logger.backend=")
+           f"hydra.run.dir={tmp_path / 'seeds'}", "logger.backend=", cwd=tmp_path)
     for s in (0, 1):
         assert json.loads((tmp_path / "seeds" / f"seed{s}" / "results.json").read_text())["seed"] == s
 

@@ -56,6 +56,6 @@ def test_table_refuses_mixed_sizes_and_filters_by_size(tmp_path):
 def test_table_recipe_finds_the_methods_through_the_registry(tmp_path):
     _result(tmp_path / "runs" / "a" / "results.json", "pointmaze-medium-navigate", 0, 0.6, 0.4)
     out = subprocess.run([sys.executable, str(RECIPES / "table.py"), f"runs=[{tmp_path}/runs/**/results.json]",
-                          f"out={tmp_path / 'out'}"], capture_output=True, text=True, check=True).stdout
+                          f"out={tmp_path / 'out'}"], capture_output=True, text=True, check=True, cwd=tmp_path).stdout
     assert "| dataset | HILP | EBM planner |" in out
     assert "1 result files" in out

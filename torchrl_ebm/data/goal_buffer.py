@@ -7,7 +7,7 @@ import inspect
 import torch
 from tensordict.utils import NestedKey
 from tensordict import TensorDictBase
-from torchrl.data.replay_buffers import TensorDictReplayBuffer
+from torchrl.data.replay_buffers import Storage, TensorDictReplayBuffer
 from torchrl.envs import Transform
 
 from torchrl_ebm.data.goal_sampling import GoalSampling, sample_goal_indices, trajectory_final_index
@@ -33,7 +33,7 @@ class GoalRelabel(Transform):
 
     def __init__(
         self,
-        storage,
+        storage: Storage,
         *,
         value_goals: GoalSampling = OGBENCH_VALUE_GOALS,
         actor_goals: GoalSampling | None = OGBENCH_ACTOR_GOALS,
@@ -164,25 +164,26 @@ class GoalConditionedReplayBuffer(TensorDictReplayBuffer):
     through the storage's public indexing.
 
     Keyword Args:
-        value_goals: :class:`GoalSampling` for ``goal`` (default: OGBench's value goals).
-        actor_goals: :class:`GoalSampling` for ``actor_goal``, or ``None`` to skip it
+        value_goals (GoalSampling): :class:`GoalSampling` for ``goal`` (default: OGBench's value goals).
+        actor_goals (GoalSampling | None): :class:`GoalSampling` for ``actor_goal``, or ``None`` to skip it
             (default: OGBench's actor goals).
-        reward_at_goal: reward when the value goal is the sampled row (default 0).
-        reward_elsewhere: reward otherwise (default -1).
-        observation_key: tensordict key of the observation.
-        goal_key: tensordict key of the value goal.
-        actor_goal_key: tensordict key of the actor goal.
-        end_key: the storage key that is True on each trajectory's last transition.
-        target_offset: if set (k >= 1), also write ``target_observation`` = ``s_{t+k}`` of the
+        reward_at_goal (float): reward when the value goal is the sampled row (default 0).
+        reward_elsewhere (float): reward otherwise (default -1).
+        observation_key (NestedKey): tensordict key of the observation.
+        goal_key (NestedKey): tensordict key of the value goal.
+        actor_goal_key (NestedKey): tensordict key of the actor goal.
+        end_key (NestedKey): the storage key that is True on each trajectory's last transition.
+        target_offset (int | None): if set (k >= 1), also write ``target_observation`` = ``s_{t+k}`` of the
             same trajectory (the energy model's target) and ``target_index``.
-        cap_target_at_goal: cap the target at the value goal when that goal lies ahead in the
+        cap_target_at_goal (bool): cap the target at the value goal when that goal lies ahead in the
             same trajectory.
-        target_key: key of the target observation.
-        generator: a :class:`torch.Generator` for the goal draws (default: the global RNG).
+        target_key (NestedKey): key of the target observation.
+        generator (torch.Generator | None): a :class:`torch.Generator` for the goal draws (default: the global RNG).
+        transform: applied to each batch after the goals are attached.
         **kwargs (Any): forwarded to :class:`~torchrl.data.TensorDictReplayBuffer`: ``storage``
             (a storage holding TED transitions, trajectories in contiguous rows, e.g.
             ``OGBenchExperienceReplay(...).storage``), ``sampler``, ``batch_size``,
-            ``transform``, ``prefetch``, ...
+            ``prefetch``, ...
 
     Examples:
         >>> import torch
@@ -200,7 +201,7 @@ class GoalConditionedReplayBuffer(TensorDictReplayBuffer):
         torch.Size([4, 1])
     """
 
-    def __init__(self, *, transform=None, **kwargs):
+    def __init__(self, *, transform: Transform | None = None, **kwargs):
         storage = kwargs.get("storage")
         if storage is None:
             raise OGBenchInputError("GoalConditionedReplayBuffer needs storage=... (the TED transitions)")

@@ -28,7 +28,7 @@ class SkillPolicyLoss(LossModule):
     HILP's ``loss_fn`` (skill part). For each batch element a fresh unit skill
     ``z ~ Uniform(S^{d-1})`` (HILP ``master``) and the intrinsic reward
     ``r = <phi(s') - phi(s), z>`` with phi = member 0 of the *online* encoder under
-    ``no_grad`` (no gradient reaches the encoder, which is not even a parameter of this loss):
+    ``no_grad`` (no gradient reaches the encoder):
 
     - value (IQL V-step): ``adv = min_k Q̄_k(s, z, a) - V(s, z)``,
       ``loss_value = E[|tau - 1(adv < 0)| adv^2]``, tau = 0.9;
