@@ -152,3 +152,19 @@ def test_save_and_load_round_trip_and_bad_files(tmp_path):
 
     td = loaded.policy()(TensorDict(observation=torch.zeros(3, 2), goal=torch.ones(3, 2), batch_size=[3]))
     assert td["action"].shape == (3, 2)
+
+
+def test_an_agent_without_its_loss_cannot_be_built():
+    from torchrl_ebm.agents import Agent
+
+    class Incomplete(Agent):
+        name = "incomplete"
+
+        def make_optimizer(self, params=None):
+            return None
+
+        def policies(self, data, names=None):
+            return iter(())
+
+    with pytest.raises(TypeError, match="loss"):
+        Incomplete(OmegaConf.create({"name": "incomplete"}), "pointmaze-medium-navigate")

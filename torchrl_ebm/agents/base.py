@@ -1,6 +1,7 @@
 """The agent interface: what an offline goal-conditioned agent defines, and what the trainer and recipes call."""
 from __future__ import annotations
 
+import abc
 import functools
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -82,7 +83,7 @@ def goal_sampling_from_config(goals: DictConfig | dict | None) -> GoalSampling |
     return GoalSampling(**(OmegaConf.to_container(goals) if OmegaConf.is_config(goals) else dict(goals)))
 
 
-class Agent(nn.Module):
+class Agent(nn.Module, metaclass=abc.ABCMeta):
     """An offline goal-conditioned agent: its networks, LossModules, optimizer, target updates,
     goal sampling, evaluation policies and save format, built from one config.
 
@@ -105,7 +106,8 @@ class Agent(nn.Module):
 
     Its ``state_dict`` is its save format (:func:`~torchrl_ebm.agents.save_agent` adds the name,
     config and task). ``requires`` names the config fields that point at another agent's model
-    file (the energy model needs a trained HILP encoder and actor).
+    file (the energy model needs a trained HILP encoder and actor). ``loss``, ``make_optimizer`` and
+    ``policies`` are abstract: a subclass without them cannot be built.
     """
 
     name: ClassVar[str] = ""
@@ -170,18 +172,18 @@ class Agent(nn.Module):
         """Per-step work outside autocast and outside vmap: random draws, frozen encodings."""
         return batch
 
+    @abc.abstractmethod
     def loss(self, batch: TensorDictBase) -> TensorDictBase:
         """``loss_*`` terms (summed by the trainer) and detached diagnostics."""
-        raise NotImplementedError(f"{type(self).__name__} must define loss()")
 
     def validation_loss(self, batch: TensorDictBase) -> TensorDictBase:
         """The loss on a validation batch (no gradient is taken from it)."""
         with torch.no_grad():
             return self.loss(batch)
 
+    @abc.abstractmethod
     def make_optimizer(self, params=None) -> torch.optim.Optimizer:
         """The optimizer over this agent's trainable parameters (or over ``params``, e.g. a seed stack's)."""
-        raise NotImplementedError(f"{type(self).__name__} must define make_optimizer()")
 
     @property
     def soft_update_tau(self) -> float | None:
@@ -192,10 +194,10 @@ class Agent(nn.Module):
         """One Polyak step of every target network (torchrl ``SoftUpdate``)."""
 
     # --- evaluation ----------------------------------------------------------------------
+    @abc.abstractmethod
     def policies(self, data: OfflineData, names: list[str] | None = None) -> Iterator[tuple[str, TensorDictModuleBase]]:
         """``(method name, policy)`` pairs, built lazily in order (``names``: only these; default:
-        the config's ``eval.methods`` if any, else all)."""
-        raise NotImplementedError(f"{type(self).__name__} must define policies()")
+        every method the agent evaluates by default)."""
 
     def policy(self, name: str | None = None, data: OfflineData | None = None) -> TensorDictModuleBase:
         """One evaluation policy (default: the first of :attr:`method_names`)."""
