@@ -109,7 +109,9 @@ def test_smoke_pipeline_reproduces_the_pre_refactor_numbers(tmp_path, compose_cf
 def test_pipeline_config_overrides_size_steps_and_sweep_layout(compose_cfg):
     cfg = compose_cfg("pipeline", ["size=paper", 'overrides.hilp=["train.steps=7"]'])
     assert cfg.size.name == "paper" and list(cfg.stage_defaults.hilp) == ["train.steps=1000000"]
-    assert list(cfg.overrides.hilp) == ["train.steps=7"] and cfg.agent == "ebm"
+    assert list(cfg.overrides.hilp) == ["train.steps=7"] and cfg.agent.name == "ebm"
+    assert cfg.task == "pointmaze-medium-navigate"  # the agent group does not override the pipeline's fields
+    assert compose_cfg("pipeline", ["agent=hilp"]).agent.name == "hilp"
     default = compose_cfg("pipeline", [])
     assert default.size.name == "cpu" and default.size.pipeline_hilp_steps == 30000 and default.data_seed == 0
     assert agent_chain("ebm") == ["hilp", "ebm"] and agent_chain("hilp") == ["hilp"]

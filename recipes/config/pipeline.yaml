@@ -8,9 +8,9 @@
 # finished model are skipped, so re-running after a crash continues.
 defaults:
   - size: cpu
-  - _self_
+  - agent: ebm            # the final agent (agent=<name>); the agents it builds on (ebm: hilp) run first.
+  - _self_                # (Only its name is used here: each stage composes train.yaml with agent=<stage>.)
 
-agent: ebm                # the final agent; the agents it builds on (ebm: hilp) are trained first
 task: pointmaze-medium-navigate
 seed: 0
 device: cpu               # cpu | cuda (every stage)

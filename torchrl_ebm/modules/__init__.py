@@ -1,6 +1,7 @@
 """Networks as (TensorDict) modules: MLP blocks, ensembles, the Hilbert encoder, HILP's skill networks."""
 from torchrl_ebm.modules.energy import composed_energy, composed_energy_and_grad, composed_value_and_grad, TransitionEnergy
 from torchrl_ebm.modules.ensemble import StackedEnsemble
+from torchrl_ebm.modules.goal_actor import make_goal_actor
 from torchrl_ebm.modules.hilbert import hilbert_value, HilbertEncoder
 from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp, xavier_uniform_init_
 from torchrl_ebm.modules.refine import refine, RefinementError, RefinementResult
@@ -14,6 +15,7 @@ __all__ = [
     "StackedEnsemble",
     "HilbertEncoder",
     "hilbert_value",
+    "make_goal_actor",
     "make_skill_actor",
     "make_skill_critic",
     "make_skill_value",

@@ -110,7 +110,8 @@ def write_report(run_dir: Path, results: dict) -> None:
 
 def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callable[[list[str]], DictConfig],
                  progress: bool = True) -> dict:
-    """Dataset (generated if missing) -> each agent of :func:`agent_chain` (``cfg.agent``) in its own
+    """Dataset (generated if missing) -> each agent of :func:`agent_chain` (``cfg.agent.name``, or
+    ``cfg.agent`` as a name) in its own
     stage folder ``<run>/<agent>`` -> figures -> ``results.json`` + ``report.md``.
 
     A stage whose model and results exist is reused (only if its config is the one composed now and
@@ -122,7 +123,8 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     task = get_task(cfg.task)
-    chain = agent_chain(cfg.agent)
+    final = cfg.agent.name if OmegaConf.is_config(cfg.agent) else str(cfg.agent)  # a config group, or a name
+    chain = agent_chain(final)
     walls = {}
 
     start = time.perf_counter()
@@ -163,7 +165,7 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
             (evaluation if isinstance(value, dict) and "per_task" in value else extras)[key] = value
     corr = extras.get("latent_maze_correlation")
     results = {
-        "task": task.name, "seed": cfg.seed, "size": cfg.size.name, "agent": cfg.agent, "stages": chain,
+        "task": task.name, "seed": cfg.seed, "size": cfg.size.name, "agent": final, "stages": chain,
         "evaluation": evaluation, **extras, "latent_maze_spearman": corr["spearman"] if corr else None,
         "wall_seconds": walls, "figures": figures,
         "artifacts": {stage: str(model_file(stages[stage], stage)) for stage in chain},
