@@ -160,9 +160,6 @@ def test_an_agent_without_its_loss_cannot_be_built():
     class Incomplete(Agent):
         name = "incomplete"
 
-        def make_optimizer(self, params=None):
-            return None
-
         def policies(self, data, names=None):
             return iter(())
 

@@ -19,7 +19,7 @@ def test_benchmark_runs_at_tiny_size(compose_cfg, compose_train):
     res = run_benchmark(cfg, compose_train)
     tiny = res["sizes"]["tiny"]
     assert tiny["hilp"]["steps_per_second"] > 0 and tiny["hilp"]["flops_per_step"] > 0
-    assert set(tiny["decision"]) == {"hilp", "ebm", "gcbc"} and tiny["gcbc"]["steps_per_second"] > 0
+    assert set(tiny["decision"]) == {"hilp", "ebm", "gcbc", "gcivl"} and tiny["gcbc"]["steps_per_second"] > 0
     assert "reference" not in tiny["gcbc"]  # no reference rate configured for it
     assert set(tiny["decision"]["ebm"]) == {"decision_ms_batch1", "decision_ms_batch250"}
     assert tiny["hilp_bfloat16"]["precision"] == "bfloat16" and tiny["hilp_bfloat16"]["steps_per_second"] > 0
@@ -35,7 +35,7 @@ def test_benchmark_runs_at_tiny_size(compose_cfg, compose_train):
     assert tiny["ebm_bfloat16"]["reference"]["agent"] == "CRL"
     ev = res["evaluation"]
     assert ev["agent"] == "ebm" and ev["batched_vector_env_steps_per_second"] > 0 and ev["speedup"] > 0
-    assert "vector env" in md and set(tiny["seed_stack"]) == {"hilp", "gcbc"}  # the energy loss is not stackable
+    assert "vector env" in md and set(tiny["seed_stack"]) == {"hilp", "gcbc", "gcivl"}  # the energy loss is not stackable
     assert tiny["seed_stack"]["hilp"]["gain"] > 0 and "seed-steps/s" in md
 
 

@@ -2,7 +2,7 @@
 # update (the trainer's own step) at each size; decision latency of each agent's policy; batched vs
 # one-at-a-time evaluation throughput.
 #   python recipes/benchmark.py                 (writes benchmark.json + benchmark.md in the run dir)
-agents: [hilp, ebm, gcbc]     # registered agent names
+agents: [hilp, ebm, gcbc, gcivl]   # registered agent names
 sizes: [cpu, paper]
 task: pointmaze-medium-navigate   # the shapes of the synthetic batches
 agent_overrides:              # per agent: agent.* overrides (ebm: always 3 refinement steps, as timed before)

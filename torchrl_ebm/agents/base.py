@@ -99,15 +99,16 @@ class Agent(nn.Module, metaclass=abc.ABCMeta):
     - :meth:`goal_sampling`: which goals its buffers attach (value / actor goals, target offset);
     - :meth:`prepare` (per-step random draws and frozen encodings, outside autocast and outside
       a seed-stack's vmap) and :meth:`loss` (the ``loss_*`` terms and detached diagnostics);
-    - :meth:`make_optimizer`, :meth:`soft_update` and ``soft_update_before_optimizer_step``;
+    - :meth:`make_optimizer` (default: one Adam from ``config.optim``), ``target_updaters``
+      (stepped by :meth:`soft_update`, tau ``config.loss.tau``) and ``soft_update_before_optimizer_step``;
     - :meth:`policies`: the evaluation policies, TensorDictModules reading ``observation`` and
       ``goal`` and writing ``action``, by method name (``method_names`` labels them in tables);
     - :meth:`evaluation_extras`: anything else its final evaluation reports.
 
     Its ``state_dict`` is its save format (:func:`~torchrl_ebm.agents.save_agent` adds the name,
     config and task). ``requires`` names the config fields that point at another agent's model
-    file (the energy model needs a trained HILP encoder and actor). ``loss``, ``make_optimizer`` and
-    ``policies`` are abstract: a subclass without them cannot be built.
+    file (the energy model needs a trained HILP encoder and actor). ``loss`` and ``policies`` are
+    abstract: a subclass without them cannot be built.
     """
 
     name: ClassVar[str] = ""
@@ -132,6 +133,7 @@ class Agent(nn.Module, metaclass=abc.ABCMeta):
         self.config = config
         self.task = get_task(task)
         self.step = 0  # the training step of a loaded model
+        self.target_updaters: list = []  # SoftUpdate objects (not modules), stepped by soft_update()
 
     @classmethod
     def from_saved(cls, config: DictConfig, task: str, extras: dict, device: str | torch.device = "cpu") -> Agent:
@@ -181,17 +183,22 @@ class Agent(nn.Module, metaclass=abc.ABCMeta):
         with torch.no_grad():
             return self.loss(batch)
 
-    @abc.abstractmethod
     def make_optimizer(self, params=None) -> torch.optim.Optimizer:
-        """The optimizer over this agent's trainable parameters (or over ``params``, e.g. a seed stack's)."""
+        """The optimizer over this agent's trainable parameters (or over ``params``, e.g. a seed stack's):
+        by default one Adam with ``config.optim.lr`` (and ``config.optim.fused``), HILP's and OGBench's."""
+        oc = self.config.optim
+        params = list(self.parameters() if params is None else params)
+        return torch.optim.Adam(params, lr=oc.lr, fused=bool(oc.get("fused", False)))
 
     @property
     def soft_update_tau(self) -> float | None:
-        """tau of the Polyak target update (None: no target networks)."""
-        return None
+        """tau of the Polyak target update: ``config.loss.tau`` (None: no ``target_updaters``)."""
+        return float(self.config.loss.tau) if self.target_updaters else None
 
     def soft_update(self) -> None:
-        """One Polyak step of every target network (torchrl ``SoftUpdate``)."""
+        """One Polyak step of every target network: each of ``target_updaters`` (torchrl ``SoftUpdate``)."""
+        for updater in self.target_updaters:
+            updater.step()
 
     # --- evaluation ----------------------------------------------------------------------
     @abc.abstractmethod

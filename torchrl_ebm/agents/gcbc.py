@@ -67,10 +67,6 @@ class GCBCAgent(Agent):
     def loss(self, batch: TensorDictBase) -> TensorDictBase:
         return self.loss_module(batch)
 
-    def make_optimizer(self, params=None) -> torch.optim.Optimizer:
-        params = list(self.parameters() if params is None else params)
-        return torch.optim.Adam(params, lr=self.config.optim.lr, fused=bool(self.config.optim.fused))
-
     def policies(self, data, names=None):
         for name in names or ["gcbc"]:
             yield name, self.actor

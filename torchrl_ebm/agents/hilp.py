@@ -98,8 +98,8 @@ class HILPAgent(Agent):
         self.skill_loss = SkillPolicyLoss(self.actor, critic, value, self.encoder, expectile=lc.skill_expectile,
                                           temperature=lc.awr_temperature, max_weight=lc.awr_max_weight,
                                           discount=lc.skill_discount, skills="from_batch")
-        self._updaters = [ForeachSoftUpdate(self.hilbert_loss, tau=lc.tau),
-                          ForeachSoftUpdate(self.skill_loss, tau=lc.tau)]
+        self.target_updaters = [ForeachSoftUpdate(self.hilbert_loss, tau=lc.tau),
+                                ForeachSoftUpdate(self.skill_loss, tau=lc.tau)]
 
     # --- training ------------------------------------------------------------------------
     def prepare(self, batch: TensorDictBase) -> TensorDictBase:
@@ -110,18 +110,6 @@ class HILPAgent(Agent):
 
     def loss(self, batch: TensorDictBase) -> TensorDictBase:
         return self.hilbert_loss(batch).update(self.skill_loss(batch))
-
-    def make_optimizer(self, params=None) -> torch.optim.Optimizer:
-        params = list(self.parameters() if params is None else params)
-        return torch.optim.Adam(params, lr=self.config.optim.lr, fused=bool(self.config.optim.fused))
-
-    @property
-    def soft_update_tau(self) -> float:
-        return float(self.config.loss.tau)
-
-    def soft_update(self) -> None:
-        for updater in self._updaters:
-            updater.step()
 
     # --- evaluation ----------------------------------------------------------------------
     def midpoint_planner(self, data: OfflineData) -> MidpointPlanner:

@@ -5,7 +5,7 @@ from torchrl_ebm.modules.goal_actor import make_goal_actor
 from torchrl_ebm.modules.hilbert import hilbert_value, HilbertEncoder
 from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp, xavier_uniform_init_
 from torchrl_ebm.modules.refine import refine, RefinementError, RefinementResult
-from torchrl_ebm.modules.skill import make_skill_actor, make_skill_critic, make_skill_value, SkillCritic
+from torchrl_ebm.modules.skill import EnsembleValue, make_skill_actor, make_skill_critic, make_skill_value, SkillCritic
 
 __all__ = [
     "ConcatInputs",
@@ -20,6 +20,7 @@ __all__ = [
     "make_skill_critic",
     "make_skill_value",
     "SkillCritic",
+    "EnsembleValue",
     "TransitionEnergy",
     "composed_energy",
     "composed_energy_and_grad",

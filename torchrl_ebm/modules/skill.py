@@ -15,7 +15,7 @@ from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl_ebm.modules.ensemble import StackedEnsemble
 from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp
 
-__all__ = ["make_skill_actor", "make_skill_critic", "make_skill_value", "SkillCritic"]
+__all__ = ["make_skill_actor", "make_skill_critic", "make_skill_value", "SkillCritic", "EnsembleValue"]
 
 LOG_STD_MIN = -5.0
 
@@ -74,13 +74,35 @@ def make_skill_actor(
     )
 
 
-class SkillCritic(TensorDictModuleBase):
-    """An ensemble of Q(s, z, a) LN-MLPs with the ensemble on the leading dimension (torchrl's
-    convention: ``EnsembleModule``, the vmapped critics of ``IQLLoss``; OGBench's ``ensemblize``).
+class EnsembleValue(TensorDictModuleBase):
+    """An ensemble of LN-MLP values on concatenated inputs, the ensemble on the leading dimension
+    (torchrl's convention: ``EnsembleModule``, the vmapped critics of ``IQLLoss``; OGBench's
+    ``ensemblize``): reads ``in_keys`` from a tensordict of batch ``[*B]`` and returns a new
+    tensordict of batch ``[E, *B]`` holding ``out_key`` ``[E, *B, 1]`` (the members' parameters are
+    stacked and run as batched matmuls).
 
-    Reads ``observation``, ``skill``, ``action`` from a tensordict of batch ``[*B]`` and returns a new
-    tensordict of batch ``[E, *B]`` holding ``state_action_value`` ``[E, *B, 1]`` (one value per
-    member; the members' parameters are stacked and run as batched matmuls).
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> value = EnsembleValue(4, in_keys=["observation", "goal"], out_key="state_value", num_cells=(8,))
+        >>> value(TensorDict(observation=torch.zeros(5, 2), goal=torch.zeros(5, 2), batch_size=[5]))["state_value"].shape
+        torch.Size([2, 5, 1])
+    """
+
+    def __init__(self, in_features: int, *, in_keys: Sequence[NestedKey], out_key: NestedKey,
+                 num_cells: Sequence[int] = (512, 512, 512), ensemble_size: int = 2):
+        super().__init__()
+        self.in_keys, self.out_keys = list(in_keys), [out_key]
+        self.ensemble = StackedEnsemble(lambda: ConcatInputs(make_mlp(in_features, 1, num_cells)), ensemble_size)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        q = self.ensemble(*(tensordict[k] for k in self.in_keys))  # [E, *B, 1]; a missing key is a KeyError
+        return TensorDict({self.out_keys[0]: q}, batch_size=q.shape[:-1], device=tensordict.device)
+
+
+class SkillCritic(EnsembleValue):
+    """HILP's skill critic ``Q_k(s, z, a)``: an :class:`EnsembleValue` on ``(observation, skill, action)``
+    writing ``state_action_value [E, *B, 1]``.
 
     Examples:
         >>> import torch
@@ -95,15 +117,8 @@ class SkillCritic(TensorDictModuleBase):
     def __init__(self, observation_dim, skill_dim, action_dim, *, num_cells=(512, 512, 512), ensemble_size=2,
                  in_keys: Sequence[NestedKey] = ("observation", "skill", "action"),
                  out_key: NestedKey = "state_action_value"):
-        super().__init__()
-        self.in_keys, self.out_keys = list(in_keys), [out_key]
-        self.ensemble = StackedEnsemble(
-            lambda: ConcatInputs(make_mlp(observation_dim + skill_dim + action_dim, 1, num_cells)), ensemble_size
-        )
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        q = self.ensemble(*(tensordict[k] for k in self.in_keys))  # [E, *B, 1]; a missing key is a KeyError
-        return TensorDict({self.out_keys[0]: q}, batch_size=q.shape[:-1], device=tensordict.device)
+        super().__init__(observation_dim + skill_dim + action_dim, in_keys=in_keys, out_key=out_key,
+                         num_cells=num_cells, ensemble_size=ensemble_size)
 
 
 def make_skill_critic(

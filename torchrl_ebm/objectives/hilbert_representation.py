@@ -10,7 +10,7 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
 from torchrl_ebm.modules.hilbert import hilbert_value, HilbertEncoder
-from torchrl_ebm.objectives.expectile import expectile_weight
+from torchrl_ebm.objectives.expectile import implicit_value_loss
 
 __all__ = ["HilbertRepresentationLoss"]
 
@@ -119,15 +119,12 @@ class HilbertRepresentationLoss(LossModule):
             t_s, t_next, t_goal = target_phi.split(b, dim=1)
             target_next_v = hilbert_value(t_next, t_goal)  # [E, B]
             target_v = hilbert_value(t_s, t_goal)
-            q = reward + self.discount * mask * target_next_v.min(0).values
-            adv = q - target_v.mean(0)
-            q_members = reward + self.discount * mask * target_next_v
 
         phi = self._phi(self.encoder_network_params, torch.cat([obs, goal]))
         phi_s, phi_goal = phi.split(b, dim=1)
         v = hilbert_value(phi_s, phi_goal)  # [E, B]
-        weight = expectile_weight(adv, self.expectile)  # the weight from the target's advantage (HILP)
-        loss = (weight * (q_members - v) ** 2).mean(-1).sum(0)
+        loss, adv = implicit_value_loss(v, target_v, target_next_v, reward, mask, discount=self.discount,
+                                        expectile=self.expectile)
 
         v = v.detach()
         return TensorDict(
