@@ -61,7 +61,7 @@ class ToyAgent(Agent):
         pred = self.mean(batch["observation"], batch["actor_goal"])
         return TensorDict({"loss_bc": ((pred - batch["action"]) ** 2).sum(-1).mean()}, [])
 
-    def make_optimizer(self, params=None):
+    def make_optimizer(self, params=None):  # (the default reads config.optim.lr; this config has `lr`)
         return torch.optim.Adam(list(self.parameters() if params is None else params), lr=self.config.lr)
 
     def policies(self, data, names=None):

@@ -98,3 +98,10 @@ def test_the_documented_commands_compose(recipe, compose_cfg):
             raise AssertionError(f"{page}: python recipes/{recipe}.py {' '.join(argv)}: {err}") from err
         checked += 1
     assert checked > 0 or recipe in ("generate_dataset",)
+
+
+def test_the_documented_toy_agent_is_the_one_the_tests_train():
+    doc = (ROOT / "docs" / "agents.md").read_text().split("## A complete toy agent")[1]
+    code = doc.split("```python\n")[1].split("```")[0]
+    tested = (ROOT / "tests" / "test_agents.py").read_text().split("TOY_AGENT = '''")[1].split("'''")[0]
+    assert code.strip() == tested.split('one file."""\n', 1)[1].strip()
