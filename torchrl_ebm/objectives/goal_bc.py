@@ -66,8 +66,8 @@ class GoalConditionedBCLoss(LossModule):
         k = self.tensor_keys
         return [k.observation, k.actor_goal, k.action]
 
-    @dispatch
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+    def _actor_terms(self, tensordict: TensorDictBase, weight: torch.Tensor | None = None) -> dict:
+        """``loss_actor = -E[w log pi(a | s, g)]`` (``w = 1``: plain BC) with ``actor/*`` diagnostics."""
         k = self.tensor_keys
         obs, action = tensordict.get(k.observation), tensordict.get(k.action)
         inputs = TensorDict({k.observation: obs, k.goal: tensordict.get(k.actor_goal)}, batch_size=obs.shape[:1])
@@ -75,10 +75,14 @@ class GoalConditionedBCLoss(LossModule):
             dist = self.actor_network.get_dist(inputs)
         log_prob = dist.log_prob(action)
         mean = dist.mean if hasattr(dist, "mean") else dist.base_dist.loc
-        return TensorDict({
-            "loss_actor": -log_prob.mean(),
+        return {
+            "loss_actor": -(log_prob if weight is None else weight * log_prob).mean(),
             "actor/log_prob": log_prob.detach().mean(),
             "actor/mse": ((mean.detach() - action) ** 2).sum(-1).mean(),
             "actor/std": dist.base_dist.scale.detach().mean() if hasattr(dist, "base_dist")
             else torch.tensor(float("nan")),
-        }, batch_size=[])
+        }
+
+    @dispatch
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return TensorDict(self._actor_terms(tensordict), batch_size=[])

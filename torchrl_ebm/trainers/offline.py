@@ -335,10 +335,10 @@ class OfflineTrainer:
         numbers of that run (up to float rounding of batched matmuls). No validation batches."""
         cfg, device, seeds = self.cfg, self.device, self.seeds
         self._start()
+        data = self._data()  # opened once: building the buffers draws no random numbers
         agents, streams = [], []
         for s in seeds:  # the same RNG consumption as a single run before its first step
             seed_everything(s)
-            data = self._data()
             agents.append(self._build(data))
             streams.append(_RNG.state_dict())
         stack = SeedStack(agents, loss_terms)
