@@ -11,6 +11,9 @@ defaults:
   - agent: hilp
 
 task: pointmaze-medium-navigate   # (agent=ebm: null, the HILP model's task)
+task_settings: true        # apply OGBench's per-task agent settings (torchrl_ebm/agents/task_settings.yaml:
+                           # alpha per dataset, discount 0.995 on giant mazes, stitch / explore actor goals);
+                           # a field set on the command line always wins
 seed: 0
 seeds: null               # a list of seeds: one vmapped SeedStack run (agents whose loss draws no random numbers)
 device: cpu               # cpu | cuda

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import abc
+import fnmatch
 import functools
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -126,6 +127,9 @@ class Agent(nn.Module, metaclass=abc.ABCMeta):
     progress_metrics: ClassVar[dict[str, str]] = {}
     #: logged scalars drawn as the agent's learning curves
     curve_metrics: ClassVar[tuple[str, ...]] = ()
+    #: ``{setting: config fields}``: where the per-task settings of ``task_settings.yaml`` go
+    #: (e.g. ``{"discount": ("loss.discount", "value_goals.discount")}``); empty: none apply
+    task_setting_fields: ClassVar[dict[str, tuple[str, ...]]] = {}
 
     def __init__(self, config: DictConfig, task: OGBenchTask | str, *, data: OfflineData | None = None,
                  device: str | torch.device = "cpu"):
@@ -157,6 +161,32 @@ class Agent(nn.Module, metaclass=abc.ABCMeta):
         from torchrl_ebm.agents.registry import merge_config
 
         return merge_config(cls, overrides)
+
+    @classmethod
+    def task_settings(cls, task: OGBenchTask | str) -> dict[str, Any]:
+        """``{dotted config field: value}`` that OGBench's per-task rules (``task_settings.yaml``, its
+        ``hyperparameters.sh``) give this agent on ``task``, through :attr:`task_setting_fields`.
+
+        Examples:
+            >>> from torchrl_ebm.agents import get_agent
+            >>> get_agent("gcivl").task_settings("pointmaze-giant-stitch")["loss.discount"]
+            0.995
+        """
+        from torchrl_ebm.agents.registry import task_setting_rules
+
+        name = get_task(task).name
+        out: dict[str, Any] = {}
+        for rule in task_setting_rules():
+            if not any(fnmatch.fnmatchcase(name, pattern) for pattern in rule["tasks"]):
+                continue
+            settings = {**rule.get("all", {}), **rule.get("agents", {}).get(cls.name, {})}
+            for setting, value in settings.items():
+                for field in cls.task_setting_fields.get(setting, ()):
+                    if isinstance(value, dict):
+                        out.update({f"{field}.{k}": v for k, v in value.items()})
+                    else:
+                        out[field] = value
+        return out
 
     @classmethod
     def goal_sampling(cls, config: DictConfig) -> dict[str, Any]:

@@ -6,9 +6,8 @@ mixture; the actor by AWR with ``adv = V(s', g) - V(s, g)``
 (:class:`~torchrl_ebm.objectives.GoalConditionedAWRLoss`) on actor goals (uniform future states).
 One Adam over both; the target moves after the optimizer step (OGBench's order).
 
-Not yet applied: OGBench's per-task settings (discount 0.995 on giant mazes, actor goals
-0.5 / 0.5 random on stitch): set them with ``agent.loss.discount``, ``agent.value_goals.discount`` and
-``agent.actor_goals``.
+OGBench's per-task settings (``task_settings.yaml``: discount 0.995 on giant mazes, stitch / explore
+actor goals) apply when the run's task is known, beneath any field the run sets itself.
 """
 from __future__ import annotations
 
@@ -40,6 +39,8 @@ class GCIVLAgent(Agent):
     stackable = True  # the losses draw no random numbers
     progress_metrics = {"value": "loss_value", "actor": "loss_actor"}
     curve_metrics = ("loss_value", "loss_actor", "value/v_mean", "value/adv_mean", "actor/weight_mean", "actor/mse")
+    task_setting_fields = {"discount": ("loss.discount", "value_goals.discount", "actor_goals.discount"),
+                           "actor_goals": ("actor_goals",), "alpha": ("loss.alpha",)}
 
     @classmethod
     def default_config(cls) -> dict:
@@ -58,7 +59,7 @@ class GCIVLAgent(Agent):
             },
             "loss": {
                 "expectile": 0.9,           # tau of the value's expectile TD
-                "discount": 0.99,           # gamma (OGBench: 0.995 on giant mazes; it also sets value_goals.discount)
+                "discount": 0.99,           # gamma (0.995 on giant mazes, with the goals' discount: task_settings.yaml)
                 "alpha": 10.0,              # AWR inverse temperature
                 "max_weight": 100.0,        # AWR weight cap
                 "tau": 0.005,               # Polyak rate of the target value

@@ -1,6 +1,7 @@
 """The agent registry (by name) and the agent save format."""
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import importlib.util
@@ -90,9 +91,14 @@ def method_names() -> dict[str, str]:
     return out
 
 
-def merge_config(cls: type, overrides: dict | DictConfig | None) -> DictConfig:
+def merge_config(cls: type, overrides: dict | DictConfig | None, *, task=None) -> DictConfig:
     """``cls.default_config()`` with ``overrides`` merged in; a field the agent does not have is an error.
-    (``module``, where an agent outside torchrl_ebm is imported from, is kept as given.)"""
+    (``module``, where an agent outside torchrl_ebm is imported from, is kept as given.)
+
+    With ``task``, the agent's per-task settings (:meth:`~torchrl_ebm.agents.Agent.task_settings`,
+    OGBench's per-dataset flags) go in between: they replace defaults, never a field that
+    ``overrides`` sets to something other than its default.
+    """
     if OmegaConf.is_config(overrides):  # a node of a run config: its interpolations point into the run
         overrides = OmegaConf.to_container(overrides, resolve=True)
     overrides = OmegaConf.create(overrides if overrides is not None else {})
@@ -105,9 +111,25 @@ def merge_config(cls: type, overrides: dict | DictConfig | None) -> DictConfig:
         raise OGBenchInputError(f"agent {cls.name!r}: {str(err).splitlines()[0]} (its config fields: "
                                 f"{sorted(base.keys())}, documented in {cls.__module__})") from err
     OmegaConf.set_struct(merged, False)
+    if task is not None:
+        for field, value in cls.task_settings(task).items():
+            if OmegaConf.select(overrides, field) is None or \
+                    OmegaConf.select(overrides, field) == OmegaConf.select(base, field):
+                OmegaConf.update(merged, field, value, merge=False)
     if module is not None:
         merged.module = module
     return merged
+
+
+@functools.cache
+def task_setting_rules() -> tuple[dict, ...]:
+    """The rules of ``torchrl_ebm/agents/task_settings.yaml`` (checked once: a bad rule names itself)."""
+    path = Path(__file__).with_name("task_settings.yaml")
+    rules = OmegaConf.to_container(OmegaConf.load(path))
+    for i, rule in enumerate(rules):
+        if not isinstance(rule, dict) or not rule.get("tasks") or not set(rule) <= {"tasks", "all", "agents"}:
+            raise OGBenchInputError(f"{path}: rule {i} must have `tasks` and only `all` / `agents`, got {rule}")
+    return tuple(rules)
 
 
 def file_digest(path: str | Path) -> str:

@@ -1,4 +1,4 @@
-"""The goal-conditioned AWR actor loss of OGBench's GCIVL: advantages from a learned V(s, g)."""
+"""The goal-conditioned AWR actor loss of OGBench's GCIVL (and GCIQL's ``actor_loss='awr'``)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -21,13 +21,17 @@ class GoalConditionedAWRLoss(GoalConditionedBCLoss):
         adv = mean_k V_k(s', g) - mean_k V_k(s, g),   w = min(exp(alpha * adv), 100),
         loss_actor = -E[w * log pi(a | s, g)],
 
-    that is, :class:`GoalConditionedBCLoss` with per-row weights, with the *online* value (read, never trained here: the value network is a submodule used under
-    ``no_grad``). torchrl's ``IQLLoss`` weights by ``Q(s, a) - V(s)``; GCIVL has no Q, hence this one.
+    that is, :class:`GoalConditionedBCLoss` with per-row weights, with the *online* value (read, never
+    trained here: the value network is a submodule used under ``no_grad``). With a ``qvalue_network``
+    (GCIQL's AWR variant) the advantage is ``min_k Q_k(s, a, g) - mean_k V_k(s, g)`` instead, both
+    online, as OGBench's. torchrl's ``IQLLoss`` weights by ``Q(s, a) - V(s)`` with its *target*
+    critic and on the same goal as its value; GCIVL has no Q, hence this one.
 
     Args:
         actor_network: a ``ProbabilisticActor`` reading ``observation`` and ``goal``
             (:func:`~torchrl_ebm.modules.make_goal_actor`); trained.
         value_network: the value ensemble of :class:`GoalConditionedValueLoss` (read only).
+        qvalue_network: optional critic writing ``state_action_value`` (read only): IQL advantages.
 
     Keyword Args:
         alpha: AWR inverse temperature (OGBench GCIVL: 10).
@@ -51,32 +55,41 @@ class GoalConditionedAWRLoss(GoalConditionedBCLoss):
         """GCBC's keys, and ``state_value``: what the value network writes."""
 
         state_value: NestedKey = "state_value"
+        state_action_value: NestedKey = "state_action_value"
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
     out_keys = ["loss_actor", "actor/log_prob", "actor/mse", "actor/std", "actor/adv_mean", "actor/weight_mean"]
 
-    def __init__(self, actor_network: ProbabilisticActor, value_network: TensorDictModuleBase, *,
-                 alpha: float = 10.0, max_weight: float = 100.0):
+    def __init__(self, actor_network: ProbabilisticActor, value_network: TensorDictModuleBase,
+                 qvalue_network: TensorDictModuleBase | None = None, *, alpha: float = 10.0, max_weight: float = 100.0):
         super().__init__(actor_network)
         self.value = value_network  # read under no_grad only (trained by the value loss)
+        self.qvalue = qvalue_network  # likewise
         self.register_buffer("alpha", torch.tensor(float(alpha)))
         self.register_buffer("max_weight", torch.tensor(float(max_weight)))
 
     @property
     def in_keys(self):
-        return [*super().in_keys, ("next", self.tensor_keys.observation)]
+        return super().in_keys if self.qvalue is not None else [*super().in_keys, ("next", self.tensor_keys.observation)]
 
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         k = self.tensor_keys
-        obs, next_obs = tensordict.get(k.observation), tensordict.get(("next", k.observation))
+        obs = tensordict.get(k.observation)
+        next_obs = None if self.qvalue is not None else tensordict.get(("next", k.observation))
         goal, b = tensordict.get(k.actor_goal), obs.shape[0]
         with torch.no_grad():
-            inputs = TensorDict({k.observation: torch.cat([obs, next_obs]), k.goal: torch.cat([goal, goal])},
-                                batch_size=[2 * b])
-            v, next_v = ensemble_values(self.value, None, inputs, k.state_value).mean(0).split(b)
-            adv = next_v - v
+            if self.qvalue is not None:
+                inputs = TensorDict({k.observation: obs, k.goal: goal}, batch_size=[b])
+                v = ensemble_values(self.value, None, inputs, k.state_value).mean(0)
+                inputs.set(k.action, tensordict.get(k.action))
+                adv = ensemble_values(self.qvalue, None, inputs, k.state_action_value).min(0).values - v
+            else:
+                inputs = TensorDict({k.observation: torch.cat([obs, next_obs]), k.goal: torch.cat([goal, goal])},
+                                    batch_size=[2 * b])
+                v, next_v = ensemble_values(self.value, None, inputs, k.state_value).mean(0).split(b)
+                adv = next_v - v
             weight = torch.exp(self.alpha * adv).clamp_max(self.max_weight)
         return TensorDict({**self._actor_terms(tensordict, weight), "actor/adv_mean": adv.mean(),
                            "actor/weight_mean": weight.mean()}, batch_size=[])

@@ -165,6 +165,13 @@ class OfflineTrainer:
         if not task:
             raise OGBenchInputError(f"agent {self.agent_cls.name!r}: no task given (task=...)")
         self.task = get_task(task)
+        if cfg.get("task_settings", True):  # OGBench's per-task settings beneath the run's own fields
+            plain = self.agent_cfg
+            self.agent_cfg = merge_config(self.agent_cls, cfg.agent, task=self.task)
+            self.task_settings = {f: OmegaConf.select(self.agent_cfg, f) for f in self.agent_cls.task_settings(self.task)
+                                  if OmegaConf.select(self.agent_cfg, f) != OmegaConf.select(plain, f)}
+        else:
+            self.task_settings = {}
         self._check_requirements()
         self.device = resolve_device(cfg.device)
         self.precision = autocast(str(cfg.train.precision), self.device)  # refused before anything is written
@@ -270,8 +277,10 @@ class OfflineTrainer:
         results = {
             "task": self.task.name, "agent": agent.name, "method": agent.name, "seed": seed,
             "size": self.cfg.get("size", {}).get("name"), "steps": step, "batch_size": int(self.cfg.train.batch_size),
-            **agent.extra_results(), **extra, "requires": self.required, "checkpoint": str(model_file(run_dir, agent.name)), "final": final,
-            "config": OmegaConf.to_container(OmegaConf.merge(self.cfg, {"seed": seed}), resolve=True),
+            **agent.extra_results(), **extra, "requires": self.required, "checkpoint": str(model_file(run_dir, agent.name)),
+            "task_settings": self.task_settings, "final": final,
+            "config": {**OmegaConf.to_container(self.cfg, resolve=True), "seed": seed,
+                       "agent": OmegaConf.to_container(self.agent_cfg, resolve=True)},  # the agent as trained
         }
         atomic_write_text(run_dir / "results.json", json.dumps(results, indent=2))
         return results
