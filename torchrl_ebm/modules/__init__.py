@@ -3,12 +3,17 @@ from torchrl_ebm.modules.bilinear import BilinearCritic
 from torchrl_ebm.modules.energy import composed_energy, composed_energy_and_grad, composed_value_and_grad, TransitionEnergy
 from torchrl_ebm.modules.ensemble import StackedEnsemble
 from torchrl_ebm.modules.goal_actor import make_goal_actor
+from torchrl_ebm.modules.hiql import GoalRepresentation, HIQLPolicy, HIQLValue, LengthNormalize
 from torchrl_ebm.modules.hilbert import hilbert_value, HilbertEncoder
 from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp, xavier_uniform_init_
 from torchrl_ebm.modules.refine import refine, RefinementError, RefinementResult
 from torchrl_ebm.modules.skill import EnsembleValue, make_skill_actor, make_skill_critic, make_skill_value, SkillCritic
 
 __all__ = [
+    "GoalRepresentation",
+    "HIQLPolicy",
+    "HIQLValue",
+    "LengthNormalize",
     "BilinearCritic",
     "ConcatInputs",
     "FullPrecisionLinear",

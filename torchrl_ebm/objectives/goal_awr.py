@@ -37,7 +37,8 @@ class GoalConditionedAWRLoss(GoalConditionedBCLoss):
         alpha: AWR inverse temperature (OGBench GCIVL: 10).
         max_weight: weight cap (OGBench: 100).
 
-    Reads ``observation``, ``("next", "observation")``, ``action``, ``actor_goal``. Returns
+    Reads ``observation``, ``("next", "observation")``, ``action``, ``actor_goal`` (see the keys for
+    HIQL's renamings). Returns
     ``loss_actor``, GCBC's ``actor/*`` diagnostics and ``actor/adv_mean``, ``actor/weight_mean``.
 
     Examples:
@@ -56,6 +57,11 @@ class GoalConditionedAWRLoss(GoalConditionedBCLoss):
 
         state_value: NestedKey = "state_value"
         state_action_value: NestedKey = "state_action_value"
+        #: where the advantage's ``s'`` is read (HIQL's high level: the subgoal target)
+        next_observation: NestedKey = ("next", "observation")
+        #: the goal the *value* is read on (None: ``actor_goal``; HIQL's low level: the raw goal while
+        #: the actor reads its representation)
+        advantage_goal: NestedKey | None = None
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
@@ -71,14 +77,16 @@ class GoalConditionedAWRLoss(GoalConditionedBCLoss):
 
     @property
     def in_keys(self):
-        return super().in_keys if self.qvalue is not None else [*super().in_keys, ("next", self.tensor_keys.observation)]
+        k = self.tensor_keys
+        extra = [k.advantage_goal] if k.advantage_goal is not None else []
+        return [*super().in_keys, *extra] + ([] if self.qvalue is not None else [k.next_observation])
 
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         k = self.tensor_keys
         obs = tensordict.get(k.observation)
-        next_obs = None if self.qvalue is not None else tensordict.get(("next", k.observation))
-        goal, b = tensordict.get(k.actor_goal), obs.shape[0]
+        next_obs = None if self.qvalue is not None else tensordict.get(k.next_observation)
+        goal, b = tensordict.get(k.actor_goal if k.advantage_goal is None else k.advantage_goal), obs.shape[0]
         with torch.no_grad():
             if self.qvalue is not None:
                 inputs = TensorDict({k.observation: obs, k.goal: goal}, batch_size=[b])
