@@ -6,10 +6,14 @@ from torchrl_ebm.modules.goal_actor import make_goal_actor
 from torchrl_ebm.modules.hiql import GoalRepresentation, HIQLPolicy, HIQLValue, LengthNormalize
 from torchrl_ebm.modules.hilbert import hilbert_value, HilbertEncoder
 from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp, xavier_uniform_init_
+from torchrl_ebm.modules.quasimetric import iqe_distance, LatentDynamicsCritic, QuasimetricValue
 from torchrl_ebm.modules.refine import refine, RefinementError, RefinementResult
 from torchrl_ebm.modules.skill import EnsembleValue, make_skill_actor, make_skill_critic, make_skill_value, SkillCritic
 
 __all__ = [
+    "iqe_distance",
+    "LatentDynamicsCritic",
+    "QuasimetricValue",
     "GoalRepresentation",
     "HIQLPolicy",
     "HIQLValue",
