@@ -2,7 +2,7 @@
 # update (the trainer's own step) at each size; decision latency of each agent's policy; batched vs
 # one-at-a-time evaluation throughput.
 #   python recipes/benchmark.py                 (writes benchmark.json + benchmark.md in the run dir)
-agents: [hilp, ebm, gcbc, gcivl]   # registered agent names
+agents: [hilp, ebm, gcbc, gcivl, gciql, crl, hiql, qrl]   # registered agent names
 sizes: [cpu, paper]
 task: pointmaze-medium-navigate   # the shapes of the synthetic batches
 agent_overrides:              # per agent: agent.* overrides (ebm: always 3 refinement steps, as timed before)
@@ -20,12 +20,24 @@ seed_stack_seeds: 5           # a stackable agent with S seeds in one vmapped up
 seed_stack_sizes: [cpu]
 threads: null                # torch threads (null: torch's default)
 precisions: [float32, bfloat16]   # train.precision values to time each agent's update at
-# The reference JAX agents' steps/s on one kind of 2-core CPU (OGBench code, pointmaze-medium-navigate)
-# for the comparable agent: GCIQL for HILP's (heavier) update, CRL for the contrastive-style energy loss.
+# OGBench's own JAX agents, timed in this run right after ours (../shared/reference/jax_reference/README.md
+# sets them up; nothing is stored: without them the results say so and give no ratio):
+#   python recipes/benchmark.py reference.python=<venv>/bin/python reference.impls=<ogbench>/impls \
+#       reference.script=<reference>/jax_reference/update_throughput.py
 reference:
-  cpu:    {hilp: [GCIQL, 70], ebm: [CRL, 37]}
-  paper:  {hilp: [GCIQL, 5.5], ebm: [CRL, 2.6]}
-  tiny:   {hilp: [GCIQL, 70], ebm: [CRL, 37]}
+  python: null              # the reference's interpreter (jax, flax, optax, distrax, ml_collections)
+  impls: null               # OGBench's impls/ folder (its PYTHONPATH)
+  script: null              # update_throughput.py AGENT SIZE (sizes cpu and paper only)
+  timeout_s: 900
+  compare:                  # our agent -> the reference agent it is compared with
+    gcbc: gcbc
+    gcivl: gcivl
+    gciql: gciql
+    crl: crl
+    hiql: hiql
+    qrl: qrl
+    hilp: gciql             # the comparable update (HILP's value + IQL critic + AWR actor)
+    ebm: crl                # contrastive-style energy loss
 
 hydra:
   run:

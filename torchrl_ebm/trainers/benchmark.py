@@ -7,8 +7,11 @@ as the energy model's value-guided relabelling). FLOPs are counted with torch's 
 """
 from __future__ import annotations
 
+import json
+import os
 import platform
 import statistics
+import subprocess
 import time
 from collections.abc import Callable
 
@@ -20,14 +23,13 @@ from torch.utils.flop_counter import flop_registry
 
 from torchrl_ebm.agents import get_agent
 from torchrl_ebm.evaluation import evaluate_goal_policy
-from torchrl_ebm.modules import make_mlp, StackedEnsemble
 from torchrl_ebm.objectives import SeedStack
 from torchrl_ebm.tasks import get_task
 from torchrl_ebm.trainers.offline import loss_terms, update_step
 from torchrl_ebm.trainers.runtime import autocast
 
 __all__ = ["FlopCounter", "matmul_peak_gflops", "synthetic_batch", "run_benchmark", "to_markdown",
-           "gciql_flops_per_step"]
+           "reference_steps_per_second"]
 
 
 class FlopCounter(TorchDispatchMode):
@@ -70,6 +72,7 @@ def synthetic_batch(task, batch_size: int) -> TensorDict:
     return TensorDict({
         "observation": torch.randn(b, ob), "goal": torch.randn(b, ob), "actor_goal": torch.randn(b, ob),
         "target_observation": torch.randn(b, ob), "action": torch.rand(b, act) * 2 - 1,
+        "low_actor_goal": torch.randn(b, ob), "high_actor_target": torch.randn(b, ob),
         "next": {"observation": torch.randn(b, ob), "goal": torch.randn(b, ob), "reward": -torch.ones(b, 1),
                  "terminated": torch.zeros(b, 1, dtype=torch.bool), "done": torch.zeros(b, 1, dtype=torch.bool)},
     }, [b])
@@ -180,42 +183,59 @@ def bench_eval(run_cfg: DictConfig, cfg: DictConfig) -> dict:
     return out
 
 
-def gciql_flops_per_step(size: DictConfig, ob: int = 2, act: int = 2) -> float:
-    """FLOPs of one OGBench GCIQL update at this size, the reference HILP is compared with: the
-    value's target ``V(s', g)`` and the target critic ``Q̄(s, g, a)`` forwards, then forward and
-    backward of the critic ensemble (2), the value and the actor (the AWR actor loss reuses the
-    critic's and value's forwards, as XLA does with identical computations). Counted with the
-    same formulas on the same LN-MLPs (goal of the observation's size)."""
-    hidden, b = tuple(size.hidden), int(size.batch_size)
-    critic = StackedEnsemble(lambda: make_mlp(2 * ob + act, 1, hidden), 2)
-    target = StackedEnsemble(lambda: make_mlp(2 * ob + act, 1, hidden), 2)
-    value = make_mlp(2 * ob, 1, hidden)
-    actor = make_mlp(2 * ob, 2 * act, hidden, layer_norm=False)
-    s_g, s_g_a = torch.randn(b, 2 * ob), torch.randn(b, 2 * ob + act)
-    with FlopCounter() as counter:
-        with torch.no_grad():
-            value(s_g)
-            target(s_g_a)
-        (critic(s_g_a).sum() + value(s_g).sum() + actor(s_g).sum()).backward()
-    return float(counter.total)
-
-
 def _entry(agent: str, precision: str) -> str:
     return agent if precision == "float32" else f"{agent}_{precision}"
 
 
+def reference_steps_per_second(ref: DictConfig, agent: str, size: str) -> dict:
+    """OGBench's own JAX ``agent`` timed now, on this machine, by ``ref.script`` (``update_throughput.py``
+    of ``../shared/reference/jax_reference``) run with ``ref.python`` (an interpreter with jax, flax,
+    optax, distrax, ml_collections) and ``PYTHONPATH=ref.impls`` (OGBench's ``impls/``), as a subprocess:
+    ``{"agent", "size", "steps_per_s"}``, or ``{"error": ...}`` when it fails."""
+    env = {**os.environ, "PYTHONPATH": str(ref.impls), "JAX_PLATFORMS": "cpu"}
+    try:
+        done = subprocess.run([str(ref.python), str(ref.script), agent, size], env=env, cwd=str(ref.impls),
+                              capture_output=True, text=True, timeout=float(ref.get("timeout_s", 600)))
+    except (OSError, subprocess.TimeoutExpired) as err:
+        return {"agent": agent, "size": size, "error": f"{type(err).__name__}: {err}"}
+    lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
+    if done.returncode != 0 or not lines:
+        return {"agent": agent, "size": size, "error": (done.stderr.strip().splitlines() or ["no output"])[-1]}
+    return json.loads(lines[-1])
+
+
+def _reference_ready(ref: DictConfig | None) -> str | None:
+    """None when the JAX reference is set up, else why not (said in the results instead of a ratio)."""
+    if not ref or not ref.get("python"):
+        return "the JAX reference is not set up (reference.python / impls / script): no ratios in this run"
+    for field in ("python", "impls", "script"):
+        if not ref.get(field) or not os.path.exists(str(ref.get(field))):
+            return f"reference.{field}={ref.get(field)} does not exist: no ratios in this run"
+    return None
+
+
 def run_benchmark(cfg: DictConfig, compose_run: Callable[[list[str]], DictConfig]) -> dict:
     """Every agent of ``cfg.agents`` at every size of ``cfg.sizes``; ``compose_run(overrides)`` gives the
-    training config of ``agent=<name> size=<size>`` (plus ``cfg.agent_overrides[<name>]``)."""
+    training config of ``agent=<name> size=<size>`` (plus ``cfg.agent_overrides[<name>]``).
+
+    With the JAX reference set up (``cfg.reference``), each agent's reference (``reference.compare``:
+    OGBench's agent of the same name, or the comparable one) is timed right after ours, in this run,
+    and the ratios are ours over it; per FLOP, the reference's FLOPs per step are those of our agent of
+    the reference's name at the same size (the same networks), when it is timed in this run. The
+    matmul peak is measured before and after: a machine whose speed changed during the run shows it.
+    """
     if cfg.threads:
         torch.set_num_threads(int(cfg.threads))
     peaks = {"float32": matmul_peak_gflops()}
     if "bfloat16" in cfg.precisions:
         peaks["bfloat16"] = matmul_peak_gflops(dtype=torch.bfloat16)
+    ref_cfg = cfg.get("reference")
+    not_ready = _reference_ready(ref_cfg)
     res = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
                        "torch_threads": torch.get_num_threads(), "torch": torch.__version__},
-           "matmul_peak_gflops": peaks["float32"], "matmul_peak_gflops_by_dtype": peaks, "sizes": {}}
-    runs = {}
+           "matmul_peak_gflops": peaks["float32"], "matmul_peak_gflops_by_dtype": peaks, "sizes": {},
+           "reference": {"status": not_ready or "timed in this run", "runs": {}}}
+    runs, reference_cache = {}, {}
     for size in cfg.sizes:
         entry = {"decision": {}}
         for name in cfg.agents:
@@ -226,27 +246,42 @@ def run_benchmark(cfg: DictConfig, compose_run: Callable[[list[str]], DictConfig
                 e = bench_update(run, cfg, precision)
                 e["gflops_per_second"] = e["flops_per_step"] * e["steps_per_second"] / 1e9
                 e["fraction_of_peak"] = e["gflops_per_second"] / peaks[precision]
-                ref = (cfg.reference.get(size) or {}).get(name)
-                if ref is not None:
-                    agent, rate = ref
-                    e["reference"] = {"agent": agent, "steps_per_second": rate, "ratio": e["steps_per_second"] / rate}
-                    if agent == "GCIQL":  # the same comparison per FLOP: our GFLOP/s over the reference's
-                        flops = gciql_flops_per_step(run.size)
-                        e["reference"]["flops_per_step"] = flops
-                        e["reference"]["flop_ratio"] = e["gflops_per_second"] / (rate * flops / 1e9)
                 entry[_entry(name, precision)] = e
+            ref_agent = (ref_cfg.get("compare") or {}).get(name) if ref_cfg else None
+            if not_ready is None and ref_agent and size in ("cpu", "paper"):
+                key = f"{ref_agent}/{size}"
+                if key not in reference_cache:
+                    reference_cache[key] = reference_steps_per_second(ref_cfg, ref_agent, size)
+                res["reference"]["runs"][key] = reference_cache[key]
             entry["decision"][name] = bench_decision(run, cfg)
             if size in cfg.seed_stack_sizes and get_agent(name).stackable:
                 entry.setdefault("seed_stack", {})[name] = bench_seed_stack(run, cfg)
+        for name in cfg.agents:  # ratios once every agent of the size is timed (per-FLOP needs the namesake)
+            ref_agent = (ref_cfg.get("compare") or {}).get(name) if ref_cfg else None
+            ref = res["reference"]["runs"].get(f"{ref_agent}/{size}")
+            if ref is None or "steps_per_s" not in ref:
+                continue
+            for precision in cfg.precisions:
+                e = entry[_entry(name, precision)]
+                rate = float(ref["steps_per_s"])
+                e["reference"] = {"agent": ref_agent, "steps_per_second": rate, "ratio": e["steps_per_second"] / rate}
+                namesake = entry.get(ref_agent)  # our float32 agent of the reference's name: the same networks
+                if namesake is not None:
+                    e["reference"]["flops_per_step"] = namesake["flops_per_step"]
+                    e["reference"]["flop_ratio"] = e["gflops_per_second"] / (rate * namesake["flops_per_step"] / 1e9)
         res["sizes"][size] = entry
     res["evaluation"] = bench_eval(runs[(cfg.sizes[0], cfg.eval_agent)], cfg)
+    res["matmul_peak_gflops_after"] = matmul_peak_gflops()
     return res
 
 
 def to_markdown(res: dict) -> str:
     peaks = res.get("matmul_peak_gflops_by_dtype", {"float32": res["matmul_peak_gflops"]})
     lines = [f"Machine: {res['machine']['platform']}, {res['machine']['torch_threads']} torch threads, "
-             "matmul peak (512x512) " + ", ".join(f"{v:.0f} GFLOP/s {k}" for k, v in peaks.items()) + ".", "",
+             "matmul peak (512x512) " + ", ".join(f"{v:.0f} GFLOP/s {k}" for k, v in peaks.items())
+             + (f" before, {res['matmul_peak_gflops_after']:.0f} GFLOP/s float32 after" if "matmul_peak_gflops_after" in res
+                else "") + ".",
+             f"Reference (OGBench's JAX agents): {res.get('reference', {}).get('status', 'not set up')}.", "",
              "| size | agent | precision | steps/s | GFLOP/step | GFLOP/s | % of peak | reference (JAX, steps/s) | ratio "
              "| reference GFLOP/step | ratio per FLOP |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -255,12 +290,15 @@ def to_markdown(res: dict) -> str:
             if key in ("decision", "seed_stack"):
                 continue
             ref = x.get("reference")
-            ref_cols = (f"{ref['agent']} {ref['steps_per_second']} | {ref['ratio']:.2f} | " if ref else "– | – | ")
+            ref_cols = (f"{ref['agent'].upper()} {ref['steps_per_second']:.2f} | {ref['ratio']:.2f} | " if ref else "– | – | ")
             ref_cols += (f"{ref['flops_per_step'] / 1e9:.2f} | {ref['flop_ratio']:.2f} |" if ref and "flop_ratio" in ref
                          else "– | – |")
-            lines.append(f"| {size} | {key.split('_')[0]} | {x['precision']} | {x['steps_per_second']:.1f} | "
+            lines.append(f"| {size} | {key.split('_bfloat16')[0]} | {x['precision']} | {x['steps_per_second']:.1f} | "
                          f"{x['flops_per_step'] / 1e9:.2f} | {x['gflops_per_second']:.1f} | "
                          f"{100 * x['fraction_of_peak']:.0f} | " + ref_cols)
+    for key, r in res.get("reference", {}).get("runs", {}).items():
+        if "error" in r:
+            lines.append(f"\nReference {key} failed: {r['error']}")
     lines += ["", "| size | agent | decision of its default policy (ms, by batch size) |", "|---|---|---|"]
     for size, e in res["sizes"].items():
         for agent, d in e["decision"].items():
