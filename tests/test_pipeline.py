@@ -87,6 +87,14 @@ def test_smoke_pipeline_reproduces_the_pre_refactor_numbers(tmp_path, compose_cf
     assert (run / "ebm" / "ebm_model.pt").stat().st_mtime_ns == mtime
     assert again["wall_seconds"]["hilp"] < 1.0 and again["wall_seconds"]["ebm"] < 1.0
     assert saved["size"] == "tiny" and saved["config"]["hilp"]["train"]["steps"] == 20
+    # a baseline in the same folder (pipeline.py agent=gcbc): its own stage, and every method in the summary
+    gcbc_cfg = compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}",
+                                              "agent=gcbc"])
+    both = run_pipeline(gcbc_cfg, run, compose_stage=compose_train, progress=False)
+    assert both["stages"] == ["gcbc"] and set(both["other_stages"]) == {"hilp", "ebm"}
+    assert set(both["evaluation"]) == {"gcbc", "ebm", "hilp"}
+    assert both["evaluation"]["ebm"] == saved["evaluation"]["ebm"]  # read from the finished stage, not redone
+    assert (run / "ebm" / "ebm_model.pt").stat().st_mtime_ns == mtime and "| GCBC |" in (run / "report.md").read_text()
     # a finished stage is not silently reused under another config
     changed = compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}",
                                              "size.batch_size=32"])

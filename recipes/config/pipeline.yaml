@@ -4,8 +4,10 @@
 #   python recipes/pipeline.py size=paper device=cuda   (the published scale, for a GPU)
 #   python recipes/pipeline.py 'overrides.hilp=["train.steps=50000"]' 'overrides.ebm=["agent.target_offset=5"]'
 #   python recipes/pipeline.py -m task=pointmaze-medium-navigate,pointmaze-medium-stitch seed=0,1,2
+#   python recipes/pipeline.py -m agent=ebm,gcbc,gcivl,gciql,crl,hiql,qrl   (the baselines: same folders)
 # Each stage is `recipes/train.py agent=<stage>` (config train.yaml) in <run>/<stage>; stages with a
-# finished model are skipped, so re-running after a crash continues.
+# finished model are skipped, so re-running after a crash continues. Every agent of a task and seed
+# shares one run folder (one stage folder each); its results.json / report.md list every method there.
 defaults:
   - size: cpu
   - agent: ebm            # the final agent (agent=<name>); the agents it builds on (ebm: hilp) run first.
@@ -25,6 +27,12 @@ stage_defaults:
 overrides:
   hilp: []                # e.g. "train.steps=50000"
   ebm: []                 # e.g. "agent.target_offset=5"
+  gcbc: []                # OGBench's baselines (pipeline.py agent=<name>: one stage each)
+  gcivl: []
+  gciql: []
+  crl: []
+  hiql: []
+  qrl: []
 figures:
   states: 8000            # dataset states drawn in the landscape / distance maps
   plan_waypoints: 80

@@ -21,6 +21,11 @@ overrides:
     - eval.max_episode_steps=30
     - agent.eval.basin_states=64
     - agent.compile=false     # compilation would take longer than these 20 steps
+  gcbc:
+    - train.steps=20
+    - train.val_interval=10
+    - eval.episodes_per_task=1
+    - eval.max_episode_steps=30
 generate:
   num_episodes: 10
   episode_length: 100

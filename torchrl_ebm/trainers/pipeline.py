@@ -112,7 +112,9 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
                  progress: bool = True) -> dict:
     """Dataset (generated if missing) -> each agent of :func:`agent_chain` (``cfg.agent.name``, or
     ``cfg.agent`` as a name) in its own
-    stage folder ``<run>/<agent>`` -> figures -> ``results.json`` + ``report.md``.
+    stage folder ``<run>/<agent>`` -> figures -> ``results.json`` + ``report.md``. The summary also
+    holds the methods of other agents' finished stages in the same folder (``pipeline.py agent=<other>``
+    on the same task and seed), so a multirun over agents fills one folder per task and seed.
 
     A stage whose model and results exist is reused (only if its config is the one composed now and
     the models it was trained on are unchanged), so a re-run continues after a crash. Each stage's
@@ -163,10 +165,24 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     for stage in chain:  # a later stage's evaluation of a method (same episodes) wins
         for key, value in stage_results[stage]["final"].items():
             (evaluation if isinstance(value, dict) and "per_task" in value else extras)[key] = value
+    # other agents' finished stages in this folder (a run of pipeline.py agent=<other>, same task and
+    # seed): their methods join the summary, so one folder per task and seed holds every agent
+    others = {}
+    for path in sorted(run_dir.glob("*/results.json")):
+        stage = path.parent.name
+        if stage in chain:
+            continue
+        res = json.loads(path.read_text())
+        if (res.get("task"), res.get("seed"), res.get("size")) != (task.name, cfg.seed, cfg.size.name):
+            continue
+        others[stage] = str(path.relative_to(run_dir))
+        for key, value in res.get("final", {}).items():
+            if isinstance(value, dict) and "per_task" in value:
+                evaluation.setdefault(key, value)
     corr = extras.get("latent_maze_correlation")
     results = {
         "task": task.name, "seed": cfg.seed, "size": cfg.size.name, "agent": final, "stages": chain,
-        "evaluation": evaluation, **extras, "latent_maze_spearman": corr["spearman"] if corr else None,
+        "other_stages": others, "evaluation": evaluation, **extras, "latent_maze_spearman": corr["spearman"] if corr else None,
         "wall_seconds": walls, "figures": figures,
         "artifacts": {stage: str(model_file(stages[stage], stage)) for stage in chain},
         "config": {"pipeline": OmegaConf.to_container(cfg, resolve=True),
