@@ -22,8 +22,8 @@ threads: null                # torch threads (null: torch's default)
 precisions: [float32, bfloat16]   # train.precision values to time each agent's update at
 # OGBench's own JAX agents, timed in this run right after ours (../shared/reference/jax_reference/README.md
 # sets them up; nothing is stored: without them the results say so and give no ratio):
-#   python recipes/benchmark.py reference.python=<venv>/bin/python reference.impls=<ogbench>/impls \
-#       reference.script=<reference>/jax_reference/update_throughput.py
+#   python recipes/benchmark.py reference.python=/opt/jaxref/bin/python reference.impls=/opt/ogbench/impls \
+#       reference.script=/opt/jax_reference/update_throughput.py      (your paths)
 reference:
   python: null              # the reference's interpreter (jax, flax, optax, distrax, ml_collections)
   impls: null               # OGBench's impls/ folder (its PYTHONPATH)
