@@ -41,11 +41,11 @@ def test_smoke_pipeline_reproduces_the_pre_refactor_numbers(tmp_path, compose_cf
     run = tmp_path / "run"
     saved = json.loads((run / "results.json").read_text())
     assert saved == json.loads(json.dumps(results))
-    assert set(saved["evaluation"]) == {"ebm", "hilp"} and saved["stages"] == ["hilp", "ebm"]
-    for method in ("ebm", "hilp"):
+    assert set(saved["evaluation"]) == {"ebm", "hilp", "hilp_plan"} and saved["stages"] == ["hilp", "ebm"]
+    for method in ("ebm", "hilp", "hilp_plan"):
         assert set(saved["evaluation"][method]["per_task"]) == {f"task{k}" for k in range(1, 6)}
     report = (run / "report.md").read_text()
-    assert "| EBM planner |" in report and "| HILP |" in report
+    assert "| EBM planner |" in report and "| HILP |" in report and "| HILP-Plan |" in report
     for name in ("energy_landscape", "latent_plan", "latent_distance", "hilp_curves", "ebm_curves"):
         png = run / "figures" / f"{name}.png"
         assert png.read_bytes()[:4] == b"\x89PNG" and f"figures/{name}.png" in report
@@ -92,9 +92,18 @@ def test_smoke_pipeline_reproduces_the_pre_refactor_numbers(tmp_path, compose_cf
                                               "agent=gcbc"])
     both = run_pipeline(gcbc_cfg, run, compose_stage=compose_train, progress=False)
     assert both["stages"] == ["gcbc"] and set(both["other_stages"]) == {"hilp", "ebm"}
-    assert set(both["evaluation"]) == {"gcbc", "ebm", "hilp"}
+    assert set(both["evaluation"]) == {"gcbc", "ebm", "hilp", "hilp_plan"}
     assert both["evaluation"]["ebm"] == saved["evaluation"]["ebm"]  # read from the finished stage, not redone
     assert (run / "ebm" / "ebm_model.pt").stat().st_mtime_ns == mtime and "| GCBC |" in (run / "report.md").read_text()
+    # the paper's energy model (trajectory goals only) on the same HILP model: its own row
+    paper = run_pipeline(compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}",
+                                                        f"cache_dir={tmp_path / 'cache'}", "agent=ebm_paper"]),
+                         run, compose_stage=compose_train, progress=False)
+    assert paper["stages"] == ["hilp", "ebm_paper"] and {"ebm", "ebm_paper", "gcbc"} <= set(paper["evaluation"])
+    paper_stage = json.loads((run / "ebm_paper" / "results.json").read_text())
+    assert paper_stage["relabel"] is None and paper_stage["requires"]["hilp_checkpoint"]["sha256"] == \
+        json.loads((run / "ebm" / "results.json").read_text())["requires"]["hilp_checkpoint"]["sha256"]
+    assert (run / "figures" / "ebm_paper_energy_landscape.png").exists()
     # a finished stage is not silently reused under another config
     changed = compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}",
                                              "size.batch_size=32"])
@@ -116,13 +125,15 @@ def test_smoke_pipeline_reproduces_the_pre_refactor_numbers(tmp_path, compose_cf
 
 def test_pipeline_config_overrides_size_steps_and_sweep_layout(compose_cfg):
     cfg = compose_cfg("pipeline", ["size=paper", 'overrides.hilp=["train.steps=7"]'])
-    assert cfg.size.name == "paper" and list(cfg.stage_defaults.hilp) == ["train.steps=1000000"]
+    assert cfg.size.name == "paper" and list(cfg.stage_defaults.hilp) == ["train.steps=1000000",
+                                                                                    "agent.eval.planning=true"]
     assert list(cfg.overrides.hilp) == ["train.steps=7"] and cfg.agent.name == "ebm"
     assert cfg.task == "pointmaze-medium-navigate"  # the agent group does not override the pipeline's fields
     assert compose_cfg("pipeline", ["agent=hilp"]).agent.name == "hilp"
     default = compose_cfg("pipeline", [])
     assert default.size.name == "cpu" and default.size.pipeline_hilp_steps == 30000 and default.data_seed == 0
     assert agent_chain("ebm") == ["hilp", "ebm"] and agent_chain("hilp") == ["hilp"]
+    assert agent_chain("ebm_paper") == ["hilp", "ebm_paper"] and agent_chain("gciql") == ["gciql"]
 
 
 def test_unavailable_device_is_a_clear_error():

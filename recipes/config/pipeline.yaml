@@ -22,11 +22,12 @@ cache_dir: null
 data_seed: 0              # seed of a generated dataset (a property of the task, not of the run's seed)
 # Per-stage train.yaml overrides, applied after the run's task/seed/size: the pipeline's own defaults
 # (HILP trains size.pipeline_hilp_steps, cpu: 30k, to fit the 45-minute budget), then yours, which win:
-stage_defaults:
-  hilp: ["train.steps=${size.pipeline_hilp_steps}"]
+stage_defaults:             # (HILP-Plan, HILP's midpoint planner, is evaluated beside HILP)
+  hilp: ["train.steps=${size.pipeline_hilp_steps}", "agent.eval.planning=true"]
 overrides:
   hilp: []                # e.g. "train.steps=50000"
   ebm: []                 # e.g. "agent.target_offset=5"
+  ebm_paper: []           # the energy model trained as in the paper (trajectory goals only)
   gcbc: []                # OGBench's baselines (pipeline.py agent=<name>: one stage each)
   gcivl: []
   gciql: []

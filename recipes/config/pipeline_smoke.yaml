@@ -14,6 +14,7 @@ overrides:
     - eval.episodes_per_task=1
     - eval.max_episode_steps=30
     - agent.eval.correlation_states=500
+    - agent.eval.planning_states=500
   ebm:
     - train.steps=20
     - train.val_interval=10
@@ -21,6 +22,13 @@ overrides:
     - eval.max_episode_steps=30
     - agent.eval.basin_states=64
     - agent.compile=false     # compilation would take longer than these 20 steps
+  ebm_paper:
+    - train.steps=20
+    - train.val_interval=10
+    - eval.episodes_per_task=1
+    - eval.max_episode_steps=30
+    - agent.eval.basin_states=64
+    - agent.compile=false
   gcbc:
     - train.steps=20
     - train.val_interval=10

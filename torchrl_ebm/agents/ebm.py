@@ -221,13 +221,13 @@ class EBMAgent(Agent):
                 "goal_radius": resolve_goal_radius(pc.goal_radius, self.target_radius)}
 
     def available_methods(self) -> list[str]:
-        return ["ebm", "hilp"]
+        return [self.name, "hilp"]
 
     def policies(self, data, names=None):
-        names = names or (["ebm", "hilp"] if self.config.eval.compare_hilp else ["ebm"])
+        names = names or ([self.name, "hilp"] if self.config.eval.compare_hilp else [self.name])
         encoder, actor = self.hilp.encoder, self.hilp.actor
         for name in names:
-            if name == "ebm":
+            if name == self.name:
                 yield name, RefinementActor(EnergyPlanner(encoder, self.energy, **self.planner_settings()), actor)
             else:
                 yield name, make_hilp_policy(encoder, actor)
@@ -252,11 +252,12 @@ class EBMAgent(Agent):
 
         encoder = self.hilp.encoder
         planner = EnergyPlanner(encoder, self.energy, steps=int(self.config.planner.steps), step_size=self.alpha)
+        prefix = "" if self.name == "ebm" else f"{self.name}_"  # variants share a pipeline folder with ebm
         return {
-            "energy_landscape": plot_energy_landscape(
+            f"{prefix}energy_landscape": plot_energy_landscape(
                 self.energy, encoder, observations, start, goal, layout,
                 title=f"{self.task.name}, task {settings.task_id}: energy relative to the current state"),
-            "latent_plan": plot_latent_plan(planner, observations, start, goal, layout,
+            f"{prefix}latent_plan": plot_latent_plan(planner, observations, start, goal, layout,
                                             n=int(settings.plan_waypoints), beta=float(settings.plan_beta)),
         }
 
@@ -278,5 +279,5 @@ class EBMAgent(Agent):
 
 def _hilp_path(config: DictConfig) -> str:
     if not config.hilp_checkpoint:
-        raise OGBenchInputError("agent ebm needs agent.hilp_checkpoint=<hilp_model.pt> (train it with agent=hilp)")
+        raise OGBenchInputError(f"agent {config.name} needs agent.hilp_checkpoint=<hilp_model.pt> (train it with agent=hilp)")
     return str(config.hilp_checkpoint)

@@ -115,7 +115,8 @@ class HILPAgent(Agent):
     def midpoint_planner(self, data: OfflineData) -> MidpointPlanner:
         """HILP-Plan: latents of ``eval.planning_states`` uniformly drawn dataset states."""
         ec, dataset = self.config.eval, data.dataset
-        idx = torch.randint(len(dataset), (int(ec.planning_states),))
+        with torch.random.fork_rng():  # drawn from the run's stream without advancing it (later draws unchanged)
+            idx = torch.randint(len(dataset), (int(ec.planning_states),))
         with torch.no_grad():
             latents = self.encoder.encode(dataset[idx]["observation"].to(module_device(self.encoder)))
         return MidpointPlanner(latents, num_recursions=ec.planning_recursions, num_knns=ec.planning_knns)
