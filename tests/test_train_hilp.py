@@ -103,6 +103,14 @@ def test_evaluate_checkpoint(small_navigate, cfg, compose_cfg, data_dir, tmp_pat
     out = evaluate_checkpoint(compose_cfg("evaluate", [f"checkpoint={model}", "init_ij=[1,1]", "goal_ij=[1,2]",
                                                        f"output={tmp_path / 'custom.json'}", *common]))
     assert set(out["per_task"]) == {"custom"} and out["init_ij"] == [1, 1] and out["policy"] == "hilp"
+    # the maze's validation pairs (where settings are chosen): one entry per pair, its own file
+    out = evaluate_checkpoint(compose_cfg("evaluate", [f"checkpoint={model}", "pairs=validation",
+                                                       "episodes_per_task=1", "max_episode_steps=5",
+                                                       f"data.data_dir={data_dir}", f"data.cache_dir={tmp_path / 'cache'}"]))
+    assert set(out["per_task"]) == {f"pair{k}" for k in range(1, 11)} and out["output"].endswith("eval_hilp_validation.json")
+    assert out["pairs"][0]["like"] == "task1"
+    with pytest.raises(OGBenchInputError, match="pairs must be"):
+        evaluate_checkpoint(compose_cfg("evaluate", [f"checkpoint={model}", "pairs=test", *common]))
     with pytest.raises(OGBenchInputError, match="not a free cell"):
         evaluate_checkpoint(compose_cfg("evaluate", [f"checkpoint={model}", "init_ij=[0,0]", "goal_ij=[1,2]",
                                                      *common]))

@@ -2,6 +2,7 @@
 #   python recipes/evaluate.py checkpoint=outputs/hilp/pointmaze-medium-navigate/cpu/seed0/hilp_model.pt
 #   python recipes/evaluate.py checkpoint=<...>/ebm_model.pt 'agent_overrides=["planner.steps=3"]'
 #   python recipes/evaluate.py checkpoint=<...>/hilp_model.pt 'init_ij=[1,1]' 'goal_ij=[6,6]'
+#   python recipes/evaluate.py checkpoint=<...>/ebm_model.pt pairs=validation   (choose settings here, not on tasks 1-5)
 checkpoint: ???          # a <agent>_model.pt written by train.py (the agent is read from it)
 policy: null             # null: the agent's first method (hilp: hilp | hilp_plan; ebm: ebm | hilp)
 agent_overrides: []      # evaluation-time agent fields, e.g. planner.steps=3, eval.planning_states=20000
@@ -10,6 +11,7 @@ episodes_per_task: 50
 max_episode_steps: null  # null: the task's 1000
 init_ij: null            # a custom start cell [i, j] (with goal_ij) instead of the 5 evaluation tasks
 goal_ij: null
+pairs: null              # validation: the maze's 10 validation pairs (torchrl_ebm/evaluation/validation_pairs.json)
 seed: 0
 device: cpu              # cpu | cuda: where the policy runs (the simulation stays on the CPU)
 threads: null

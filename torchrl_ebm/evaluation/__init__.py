@@ -2,5 +2,7 @@
 from torchrl_ebm.evaluation.basin import basin_statistics
 from torchrl_ebm.evaluation.representation import latent_maze_distance_correlation, task_start_xys
 from torchrl_ebm.evaluation.rollout import evaluate_goal_policy
+from torchrl_ebm.evaluation.validation import draw_validation_pairs, evaluation_cell_pairs, validation_pairs
 
-__all__ = ["basin_statistics", "evaluate_goal_policy", "latent_maze_distance_correlation", "task_start_xys"]
+__all__ = ["basin_statistics", "evaluate_goal_policy", "validation_pairs", "draw_validation_pairs",
+           "evaluation_cell_pairs", "latent_maze_distance_correlation", "task_start_xys"]

@@ -3,16 +3,17 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from functools import partial
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
-from torchrl.envs import step_mdp
+from torchrl.envs import EnvCreator, SerialEnv, step_mdp
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
 from torchrl_ebm.devices import module_device
-from torchrl_ebm.envs.ogbench_env import make_task_batch_env, NUM_EVAL_TASKS
+from torchrl_ebm.envs.ogbench_env import make_ogbench_env, make_task_batch_env, NUM_EVAL_TASKS
 from torchrl_ebm.envs.vector_env import OGBenchVectorEnv
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.tasks import OGBenchTask, get_task
@@ -32,6 +33,7 @@ def evaluate_goal_policy(
     vectorized: bool = True,
     init_ij: Sequence[int] | None = None,
     goal_ij: Sequence[int] | None = None,
+    pairs: Sequence | None = None,
 ) -> dict:
     """Success rates of a goal-conditioned policy on a task's evaluation tasks (OGBench protocol).
 
@@ -56,6 +58,9 @@ def evaluate_goal_policy(
             episodes from maze cell ``init_ij`` to cell ``goal_ij`` (reported as ``"custom"``;
             run as a ``SerialEnv``).
         goal_ij: the custom task's goal cell.
+        pairs: several custom tasks instead: ``(init_ij, goal_ij)`` pairs or ``{"init_ij", "goal_ij"}``
+            dicts (e.g. :func:`~torchrl_ebm.evaluation.validation_pairs`), ``episodes_per_task``
+            episodes each, reported as ``"pair1"``, ``"pair2"``, ... (run as a ``SerialEnv``).
 
     Returns:
         ``{"per_task": {"task1": rate, ...}, "overall": mean over tasks, "episodes_per_task",
@@ -66,15 +71,26 @@ def evaluate_goal_policy(
         raise OGBenchInputError(f"episodes_per_task must be >= 1, got {episodes_per_task}")
     steps = task.eval_episode_length if max_episode_steps is None else int(max_episode_steps)
     custom = init_ij is not None or goal_ij is not None
+    if custom and pairs is not None:
+        raise OGBenchInputError("give either init_ij / goal_ij or pairs, not both")
     if custom:  # the env checks both cells (both given, free cells of this maze)
-        task_ids, cells = (0,), {"init_ij": init_ij, "goal_ij": goal_ij}
+        pairs = [(init_ij, goal_ij)]
+    if pairs is not None:
+        pairs = [(p["init_ij"], p["goal_ij"]) if isinstance(p, dict) else tuple(p) for p in pairs]
+        if not pairs:
+            raise OGBenchInputError("pairs must not be empty")
+        task_ids = tuple(range(1, len(pairs) + 1))
     worker_tasks = [int(k) for k in task_ids for _ in range(episodes_per_task)]
     device = module_device(policy)  # the env's tensordicts are created where the policy lives
-    if vectorized and not custom:
+    if vectorized and pairs is None:
         env = OGBenchVectorEnv(task, worker_tasks, seed=seed, max_episode_steps=steps, device=device)
+    elif pairs is None:
+        env = make_task_batch_env(task, worker_tasks, seed=seed, max_episode_steps=steps, device=device)
     else:
-        env = make_task_batch_env(task, worker_tasks, seed=seed, max_episode_steps=steps, device=device,
-                                  **(cells if custom else {}))
+        env = SerialEnv(len(worker_tasks), [
+            EnvCreator(partial(make_ogbench_env, task, init_ij=pairs[k - 1][0], goal_ij=pairs[k - 1][1],
+                               seed=seed + w, max_episode_steps=steps, device=device))
+            for w, k in enumerate(worker_tasks)])
     start = time.perf_counter()
     n = len(worker_tasks)
     finished = torch.zeros(n, dtype=torch.bool, device=device)
@@ -104,7 +120,7 @@ def evaluate_goal_policy(
     per_task, lengths = {}, {}
     for k in task_ids:
         mask = ids == int(k)
-        name = "custom" if custom else f"task{int(k)}"
+        name = "custom" if custom else (f"pair{int(k)}" if pairs is not None else f"task{int(k)}")
         per_task[name] = success[mask].float().mean().item()
         lengths[name] = length[mask].float().mean().item()
     return {

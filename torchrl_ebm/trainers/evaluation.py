@@ -9,7 +9,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_ebm.agents import load_agent, OfflineData
 from torchrl_ebm.checkpoint import atomic_write_text
-from torchrl_ebm.evaluation import evaluate_goal_policy
+from torchrl_ebm.errors import OGBenchInputError
+from torchrl_ebm.evaluation import evaluate_goal_policy, validation_pairs
 from torchrl_ebm.tasks import get_task
 from torchrl_ebm.trainers.runtime import resolve_device
 
@@ -19,8 +20,9 @@ __all__ = ["evaluate_checkpoint"]
 def evaluate_checkpoint(cfg: DictConfig) -> dict:
     """Loads ``cfg.checkpoint`` (any agent), evaluates its policy ``cfg.policy`` (default: the agent's
     first method) with ``cfg.agent_overrides`` applied to its config (dotlist, e.g.
-    ``planner.steps=3``), on the task's evaluation tasks or on the custom ``init_ij`` -> ``goal_ij``
-    cell pair, and writes ``eval_<policy>.json`` next to the checkpoint (or to ``cfg.output``)."""
+    ``planner.steps=3``), on the task's evaluation tasks, on the custom ``init_ij`` -> ``goal_ij``
+    cell pair, or (``pairs=validation``) on the maze's validation pairs (where settings are chosen),
+    and writes ``eval_<policy>[_validation].json`` next to the checkpoint (or to ``cfg.output``)."""
     device = resolve_device(cfg.device)
     overrides = OmegaConf.from_dotlist(list(cfg.agent_overrides)) if cfg.agent_overrides else None
     agent = load_agent(cfg.checkpoint, device=device, config_overrides=overrides)
@@ -32,11 +34,19 @@ def evaluate_checkpoint(cfg: DictConfig) -> dict:
     cells = {} if cfg.init_ij is None and cfg.goal_ij is None else {
         "init_ij": None if cfg.init_ij is None else list(cfg.init_ij),
         "goal_ij": None if cfg.goal_ij is None else list(cfg.goal_ij)}
+    pairs = cfg.get("pairs")
+    if pairs not in (None, "evaluation", "validation"):
+        raise OGBenchInputError(f"pairs must be null, 'evaluation' or 'validation', got {pairs!r}")
+    if pairs == "validation":
+        if cells:
+            raise OGBenchInputError("pairs=validation replaces init_ij / goal_ij: give one or the other")
+        cells = {"pairs": validation_pairs(task.maze)}
     result = evaluate_goal_policy(policy, task, episodes_per_task=cfg.episodes_per_task, seed=cfg.seed,
                                   max_episode_steps=cfg.max_episode_steps, **cells)
     out = {"task": task.name, "agent": agent.name, "policy": policy_name, "checkpoint": str(cfg.checkpoint),
            "checkpoint_step": agent.step, **cells, **result, "config": OmegaConf.to_container(cfg, resolve=True)}
-    path = Path(cfg.output) if cfg.output else Path(cfg.checkpoint).with_name(f"eval_{policy_name}.json")
+    suffix = "_validation" if pairs == "validation" else ""
+    path = Path(cfg.output) if cfg.output else Path(cfg.checkpoint).with_name(f"eval_{policy_name}{suffix}.json")
     atomic_write_text(path, json.dumps(out, indent=2))
     out["output"] = str(path)
     return out
