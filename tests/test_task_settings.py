@@ -17,6 +17,10 @@ def test_rules_follow_ogbench_hyperparameters():
     assert explore["loss.alpha"] == 0.01 and explore["actor_goals.p_random"] == 1.0
     assert get_agent("gcbc").task_settings("pointmaze-giant-stitch") == {}  # OGBench gives GCBC no overrides
     assert get_agent("gcivl").task_settings("pointmaze-medium-navigate") == {"loss.alpha": 10.0}
+    hilp = get_agent("hilp").task_settings("pointmaze-giant-stitch")  # HILP has no actor goals
+    assert hilp == {"loss.discount": 0.995, "loss.skill_discount": 0.995, "value_goals.discount": 0.995}
+    assert get_agent("hilp").task_settings("pointmaze-medium-stitch") == {}
+    assert get_agent("ebm").task_settings("pointmaze-giant-navigate") == {"value_goals.discount": 0.995}
 
 
 def test_a_field_the_run_sets_wins_over_the_task_setting():

@@ -58,6 +58,7 @@ class EBMAgent(Agent):
     requires = {"hilp_checkpoint": "hilp"}
     evaluation_fields = ("eval", "planner", "compile")
     progress_metrics = {"dist": "ebm/final_distance_fresh", "cos": "ebm/direction_cosine"}
+    task_setting_fields = {"discount": ("value_goals.discount",)}  # giant mazes: longer geometric goal offsets
     curve_metrics = ("loss_refine", "ebm/final_distance_fresh", "ebm/direction_cosine", "ebm/alpha", "ebm/energy_gap")
 
     @classmethod

@@ -44,6 +44,8 @@ class HILPAgent(Agent):
     progress_metrics = {"hilbert": "loss_hilbert", "actor": "loss_actor"}
     curve_metrics = ("loss_hilbert", "loss_value", "loss_qvalue", "loss_actor", "hilbert/v_mean",
                      "skill/awr_weight_mean")
+    # giant mazes: gamma 0.995 for the Hilbert value, the skill critic and the geometric goal offsets
+    task_setting_fields = {"discount": ("loss.discount", "loss.skill_discount", "value_goals.discount")}
 
     @classmethod
     def default_config(cls) -> dict:

@@ -105,7 +105,7 @@ def _agent(run_cfg: DictConfig, seed: int = 0):
 def bench_update(run_cfg: DictConfig, cfg: DictConfig, precision: str) -> dict:
     """One agent's training step as the trainer runs it, at ``train.precision=precision``."""
     agent = _agent(run_cfg)
-    update = update_step(agent, agent.make_optimizer(), autocast(precision, torch.device("cpu")))
+    update = update_step(agent, agent.make_optimizer(), autocast(precision, torch.device("cpu"), warn=False))
     batch = synthetic_batch(run_cfg.task, run_cfg.train.batch_size)
     rate, flops = _measure(lambda: update(batch.clone()), cfg.warmup_steps, cfg.timed_steps, cfg.timed_rounds)
     return {"steps_per_second": rate, "flops_per_step": flops, "precision": precision}

@@ -4,7 +4,9 @@ from __future__ import annotations
 import contextlib
 import functools
 import random
+import warnings
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -12,7 +14,7 @@ import torch
 from torchrl_ebm.errors import OGBenchInputError
 
 __all__ = ["seed_everything", "resolve_device", "autocast", "PRECISIONS", "MetricMeans", "log_metrics",
-           "set_threads"]
+           "set_threads", "cpu_bfloat16_support", "SlowPrecisionWarning"]
 
 PRECISIONS = {"float32": None, "bfloat16": torch.bfloat16}
 
@@ -44,13 +46,38 @@ def resolve_device(name: str) -> torch.device:
     return device
 
 
-def autocast(precision: str, device: torch.device) -> Callable[[], contextlib.AbstractContextManager]:
+class SlowPrecisionWarning(UserWarning):
+    """Mixed precision asked for where it is slower than float32 (a CPU without bfloat16 instructions)."""
+
+
+@functools.cache
+def cpu_bfloat16_support() -> bool | None:
+    """Whether this CPU has bfloat16 matmul instructions (AMX-BF16 or AVX512-BF16, from
+    ``/proc/cpuinfo``'s flags); None where that cannot be read (not Linux)."""
+    try:
+        flags = {f for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("flags")
+                 for f in line.split(":", 1)[1].split()}
+    except OSError:
+        return None
+    return bool(flags & {"amx_bf16", "avx512_bf16"})
+
+
+def autocast(precision: str, device: torch.device, *, warn: bool = True) -> Callable[[], contextlib.AbstractContextManager]:
     """A factory of the context for a training step's forward (the value is checked here, once):
     ``torch.autocast`` to bfloat16 for ``precision="bfloat16"`` (matmuls in bfloat16, outputs,
-    losses and optimizer in float32), a no-op for ``"float32"``."""
+    losses and optimizer in float32), a no-op for ``"float32"``.
+
+    bfloat16 on a CPU without bfloat16 instructions (no AMX-BF16 / AVX512-BF16) emulates them and is
+    slower than float32 (measured 1.4-2.4x slower on an AVX-512 Xeon without AMX): that warns
+    (:class:`SlowPrecisionWarning`; ``warn=False`` for measurements that time it on purpose)."""
     if precision not in PRECISIONS:
         raise OGBenchInputError(f"train.precision={precision!r}: expected one of {sorted(PRECISIONS)}")
     dtype = PRECISIONS[precision]
+    if warn and dtype is not None and device.type == "cpu" and cpu_bfloat16_support() is False:
+        warnings.warn("train.precision=bfloat16 on a CPU without bfloat16 instructions (no AMX-BF16 or "
+                      "AVX512-BF16 in /proc/cpuinfo): bfloat16 is emulated there and slower than float32; use "
+                      "train.precision=float32 (mixed precision pays on AMX CPUs and on GPUs, docs/gpu.md)",
+                      SlowPrecisionWarning, stacklevel=2)
     return contextlib.nullcontext if dtype is None else functools.partial(torch.autocast, device.type, dtype=dtype)
 
 
