@@ -95,6 +95,24 @@ def test_non_finite_values(tmp_path, field, value):
         read_ogbench_file(_write(tmp_path / "n.npz", a))
 
 
+def test_actions_outside_the_action_bounds(tmp_path):
+    a = _arrays()
+    a["actions"] = np.full_like(a["actions"], 0.5) * 50  # every action x 50
+    with pytest.raises(OGBenchInputError, match=r"'actions' leaves the action bounds \[-1, 1\] in 15 row.*25"):
+        read_ogbench_file(_write(tmp_path / "a.npz", a))
+    a["actions"] = np.ones_like(a["actions"])  # on the bound: fine
+    read_ogbench_file(_write(tmp_path / "b.npz", a))
+
+
+def test_a_scaled_dataset_leaves_no_cache(tmp_path):
+    a = _arrays()
+    a["actions"][4] = 3.0
+    _write(tmp_path / "pointmaze-medium-navigate-v0.npz", a)
+    with pytest.raises(OGBenchInputError, match="action bounds"):
+        OGBenchExperienceReplay("pointmaze-medium-navigate", data_dir=tmp_path, root=tmp_path / "cache")
+    assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").iterdir())
+
+
 def test_unfinished_last_trajectory(tmp_path):
     a = _arrays()
     a["terminals"][-1] = False

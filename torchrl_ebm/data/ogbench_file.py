@@ -74,6 +74,7 @@ def read_ogbench_file(path: str | Path, task: OGBenchTask | None = None) -> dict
             out[key] = arrays[key].astype(np.float32, copy=False)
     for key in ("observations", "actions", *(k for k in OPTIONAL_KEYS if k in out)):
         _check_finite(path, key, out[key])
+    _check_action_bounds(path, out["actions"])
     _check_trajectories(path, out["terminals"])
     return out
 
@@ -115,6 +116,22 @@ def _check_finite(path: Path, key: str, value: np.ndarray) -> None:
         bad_rows = np.nonzero(~finite.all(axis=-1))[0]
         raise OGBenchInputError(
             f"{path}: field {key!r} contains NaN/inf in {bad_rows.size} row(s), first at row {int(bad_rows[0])}"
+        )
+
+
+#: OGBench's locomaze action space is the box [-1, 1]^d (its collection scripts clip every action to it)
+ACTION_BOUND = 1.0
+
+
+def _check_action_bounds(path: Path, actions: np.ndarray, bound: float = ACTION_BOUND, tol: float = 1e-4) -> None:
+    """Every action within the env's ``[-bound, bound]`` box (a scaled or foreign file is refused:
+    the actors' targets and the DDPG+BC clip assume it)."""
+    worst = float(np.abs(actions).max(initial=0.0))
+    if worst > bound + tol:
+        bad = np.nonzero((np.abs(actions) > bound + tol).any(axis=-1))[0]
+        raise OGBenchInputError(
+            f"{path}: field 'actions' leaves the action bounds [-{bound:g}, {bound:g}] in {bad.size} row(s) "
+            f"(first at row {int(bad[0])}, largest |action| {worst:.4g}); OGBench's actions are clipped to them"
         )
 
 

@@ -19,6 +19,7 @@ from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.evaluation import evaluate_goal_policy
 from torchrl_ebm.objectives import SeedStack
 from torchrl_ebm.tasks import get_task
+from torchrl_ebm.trainers.checks import check_agent_config, check_run_config
 from torchrl_ebm.trainers.runtime import autocast, log_metrics, MetricMeans, resolve_device, seed_everything
 
 _RNG = GlobalRNGState()
@@ -148,6 +149,7 @@ class OfflineTrainer:
 
     def __init__(self, cfg: DictConfig, run_dir: str | Path, *, progress: bool = True):
         self.cfg, self.run_dir, self.progress = cfg, Path(run_dir), progress
+        check_run_config(cfg)  # bad values are refused before anything is written
         self.agent_cls = get_agent(cfg.agent.name, cfg.agent.get("module"))
         self.agent_cfg = merge_config(self.agent_cls, cfg.agent)
         self.seeds = None if cfg.get("seeds") is None else [int(s) for s in cfg.seeds]
@@ -172,6 +174,7 @@ class OfflineTrainer:
                                   if OmegaConf.select(self.agent_cfg, f) != OmegaConf.select(plain, f)}
         else:
             self.task_settings = {}
+        check_agent_config(self.agent_cfg, self.agent_cls.name)
         self._check_requirements()
         self.device = resolve_device(cfg.device)
         self.precision = autocast(str(cfg.train.precision), self.device)  # refused before anything is written
