@@ -28,7 +28,7 @@ def _batch(b=12, seed=0):
 
 
 def test_low_goal_and_high_target_are_k_steps_ahead_capped_as_hiql_caps_them():
-    n, k = 40, 5  # two trajectories of 20 rows; observation = row index
+    n, k = 40, 5  # two trajectories of 20 transitions; observation = row index
     td = TensorDict({"observation": torch.arange(n, dtype=torch.float32).unsqueeze(-1),
                      "next": {"observation": torch.arange(1, n + 1, dtype=torch.float32).unsqueeze(-1),
                               "done": ((torch.arange(n) % 20) == 19).unsqueeze(-1)}}, [n])
@@ -39,11 +39,11 @@ def test_low_goal_and_high_target_are_k_steps_ahead_capped_as_hiql_caps_them():
     rb.extend(td)
     batch = rb.sample()
     t = batch["observation"].squeeze(-1)
-    end = (t // 20) * 20 + 20  # the last next-observation of t's trajectory
+    last = (t // 20) * 20 + 19  # the last source row of t's trajectory: s_T (row 20's obs) is never a goal
     low, high, g = batch["low_actor_goal"].squeeze(-1), batch["high_actor_target"].squeeze(-1), batch["actor_goal"].squeeze(-1)
-    torch.testing.assert_close(low, torch.minimum(t + k, end))
-    torch.testing.assert_close(high, torch.minimum(torch.minimum(t + k, end), g))  # never beyond the actor goal
-    assert bool((high < low).any()) and bool((high == low).any())
+    torch.testing.assert_close(low, torch.minimum(t + k, last))  # OGBench: s_{min(t + k, final)}
+    torch.testing.assert_close(high, torch.minimum(torch.minimum(t + k, last), g))  # s_{min(t + k, g)}
+    assert bool((high < low).any()) and bool((high == low).any()) and bool((high == t).any())  # g = s_t at the end
 
 
 def test_advantages_are_hiqls():

@@ -1,5 +1,6 @@
-"""The smoke pipeline end to end: every artifact exists and parses, the numbers are those recorded before the
-agents refactor, a re-run skips finished stages, finished stages are never reused on other inputs."""
+"""The smoke pipeline end to end: every artifact exists and parses, the numbers are the recorded ones
+(tests/data/record_pipeline_smoke.py), a re-run skips finished stages, finished stages are never reused on
+other inputs, other agents' stages join the same folder."""
 import glob
 import json
 import math
@@ -11,7 +12,6 @@ import torch
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.trainers.pipeline import agent_chain, run_pipeline
 
-BEFORE = Path(__file__).parent / "data" / "pipeline_smoke_before_refactor.json"
 REFERENCE = Path(__file__).parent / "data" / "pipeline_smoke_reference.json"
 
 
@@ -35,7 +35,7 @@ def _checkpoint_state(stage_dir: Path) -> dict:
     return torch.load(path, weights_only=True)
 
 
-def test_smoke_pipeline_reproduces_the_pre_refactor_numbers(tmp_path, compose_cfg, compose_train):
+def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, compose_train):
     cfg = compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}"])
     results = run_pipeline(cfg, tmp_path / "run", compose_stage=compose_train, progress=False)
     run = tmp_path / "run"
@@ -50,33 +50,31 @@ def test_smoke_pipeline_reproduces_the_pre_refactor_numbers(tmp_path, compose_cf
         png = run / "figures" / f"{name}.png"
         assert png.read_bytes()[:4] == b"\x89PNG" and f"figures/{name}.png" in report
 
-    # Behaviour unchanged by the agents refactor. tests/data/pipeline_smoke_before_refactor.json holds this
-    # run's numbers as the recipes wrote them before it (commit 47e0c8c, recipes/hilp.py and recipes/ebm.py):
-    # model and checkpoint tensors (sum, norm, first values), alpha, the k-step radius, success rates,
-    # episode lengths, the Spearman correlation, the basin statistics. The refactored code reproduced all
-    # of them (commit c56e7fc). Since then validation and evaluation run in eval mode (they no longer run
-    # spectral-norm power iterations that changed the energy model), which changes the energy model's
-    # numbers slightly and nothing of HILP's: HILP is checked against the pre-refactor record, the energy
-    # model against tests/data/pipeline_smoke_reference.json, recorded after that change.
-    before, ref = json.loads(BEFORE.read_text()), json.loads(REFERENCE.read_text())
+    # The numbers of this run, as tests/data/record_pipeline_smoke.py recorded them in
+    # tests/data/pipeline_smoke_reference.json (model and checkpoint tensors as sum / norm / first values,
+    # alpha, the k-step radius, success rates, episode lengths, the Spearman correlation, the basin
+    # statistics). History: the agents refactor reproduced the recipes' numbers of commit 47e0c8c exactly
+    # (commit c56e7fc); evaluation in eval mode then changed the energy model's slightly; the actors' mean
+    # heads initialised as OGBench's / HILP's default_init(1e-2) (variance, not weights, scaled) changed
+    # HILP's actor. Any other change to these numbers is a change of behaviour: re-record only on purpose.
+    ref = json.loads(REFERENCE.read_text())
     hilp = torch.load(run / "hilp" / "hilp_model.pt", weights_only=False)
     ebm = torch.load(run / "ebm" / "ebm_model.pt", weights_only=False)
     assert hilp["agent"] == "hilp" and ebm["agent"] == "ebm" and ebm["config"]["target_offset"] == 25
-    _fingerprints_match(before["hilp_model"]["encoder"], hilp["state_dict"], "encoder.", "HILP encoder")
-    _fingerprints_match(before["hilp_model"]["actor"], hilp["state_dict"], "actor.", "HILP actor")
+    _fingerprints_match(ref["hilp_model"]["encoder"], hilp["state_dict"], "encoder.", "HILP encoder")
+    _fingerprints_match(ref["hilp_model"]["actor"], hilp["state_dict"], "actor.", "HILP actor")
     hilp_last, ebm_last = _checkpoint_state(run / "hilp"), _checkpoint_state(run / "ebm")
-    _fingerprints_match(before["hilp_last"]["hilbert_loss"], hilp_last, "hilbert_loss.", "Hilbert loss")
-    _fingerprints_match(before["hilp_last"]["skill_loss"], hilp_last, "skill_loss.", "skill loss")
-    assert saved["latent_maze_spearman"] == pytest.approx(before["latent_maze_spearman"], abs=1e-4)
+    _fingerprints_match(ref["hilp_last"]["hilbert_loss"], hilp_last, "hilbert_loss.", "Hilbert loss")
+    _fingerprints_match(ref["hilp_last"]["skill_loss"], hilp_last, "skill_loss.", "skill loss")
+    assert saved["latent_maze_spearman"] == pytest.approx(ref["latent_maze_spearman"], abs=1e-4)
     _fingerprints_match(ref["ebm_model"]["energy"], ebm["state_dict"], "energy.", "energy")
     _fingerprints_match(ref["ebm_last"]["loss"], ebm_last, "loss_module.", "energy loss")
     alpha = math.exp(ebm["state_dict"]["loss_module.log_alpha"].item())
     assert alpha == pytest.approx(ref["ebm_model"]["alpha"], rel=1e-5)
-    assert alpha == pytest.approx(before["ebm_model"]["alpha"], rel=1e-4)  # the eval-mode change is small
-    assert ebm["extras"]["target_radius"] == pytest.approx(before["ebm_model"]["target_radius"], rel=1e-5)
+    assert ebm["extras"]["target_radius"] == pytest.approx(ref["ebm_model"]["target_radius"], rel=1e-5)
     for method in ("ebm", "hilp"):
         for key in ("per_task", "overall", "episode_lengths"):
-            assert saved["evaluation"][method][key] == before["evaluation"][method][key], (method, key)
+            assert saved["evaluation"][method][key] == ref["evaluation"][method][key], (method, key)
     assert saved["planner"] == pytest.approx(ref["planner"], rel=1e-5)
     for got, want in zip(saved["basin"], ref["basin"], strict=True):
         assert got == pytest.approx(want, rel=1e-4, abs=1e-6)

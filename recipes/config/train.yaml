@@ -17,7 +17,8 @@ task_settings: true        # apply OGBench's per-task agent settings (torchrl_eb
 seed: 0
 seeds: null               # a list of seeds: one vmapped SeedStack run (agents whose loss draws no random numbers)
 device: cpu               # cpu | cuda
-threads: null             # torch threads (null: torch's default; set 1 when another job shares a 2-core machine)
+threads: null             # torch threads (null: torch's default, or cores / parallel jobs under a hydra launcher;
+                          # set 1 when another job shares a 2-core machine)
 
 data:
   data_dir: null            # .npz folder (default ~/.ogbench/data or $OGBENCH_DATA_DIR)
@@ -47,5 +48,8 @@ logger:
 hydra:
   run:
     dir: outputs/${agent.name}/${task}/${size.name}/${seed_dir:${seed},${seeds}}
+  sweep:                    # -m: the same layout (hydra/launcher=joblib or submitit_local: pip install -e ".[sweep]")
+    dir: outputs
+    subdir: ${agent.name}/${task}/${size.name}/${seed_dir:${seed},${seeds}}
   job:
     chdir: false

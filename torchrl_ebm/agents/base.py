@@ -117,7 +117,8 @@ class Agent(nn.Module, metaclass=abc.ABCMeta):
     method_names: ClassVar[dict[str, str]] = {}
     #: ``{config field: agent name}`` of the trained agents this one builds on
     requires: ClassVar[dict[str, str]] = {}
-    #: step the target networks before (HILP) or after (OGBench's agents) the optimizer
+    #: step the target networks from the pre-update parameters, before the optimizer step (HILP's and
+    #: OGBench's order: its ``target_update`` reads the parameters the gradient was taken at), or after it
     soft_update_before_optimizer_step: ClassVar[bool] = False
     #: the loss draws no random numbers once :meth:`prepare` has run (several seeds can be vmapped)
     stackable: ClassVar[bool] = False

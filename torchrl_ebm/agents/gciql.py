@@ -6,7 +6,8 @@ regression of ``V`` towards ``min_k Q̄_k``, TD of ``Q`` towards ``r + gamma V(s
 actor goals by DDPG+BC (:class:`~torchrl_ebm.objectives.GoalConditionedDDPGBCLoss`, BC weight
 ``alpha``) or, with ``loss.actor_loss=awr``, by AWR on ``min_k Q_k - V``
 (:class:`~torchrl_ebm.objectives.GoalConditionedAWRLoss`). One Adam over all; the target critic moves
-after the optimizer step (OGBench's order). OGBench's per-dataset alpha (0.003 on pointmaze, 0.3 on
+from the pre-update parameters (OGBench's order: its ``target_update`` reads the parameters the
+gradient was taken at). OGBench's per-dataset alpha (0.003 on pointmaze, 0.3 on
 antmaze, 0.01 on antmaze explore), discount 0.995 on giant mazes and stitch / explore actor goals
 come from ``task_settings.yaml`` when the run's task is known.
 """
@@ -42,6 +43,7 @@ class GCIQLAgent(Agent):
     name = "gciql"
     method_names = {"gciql": "GCIQL"}
     stackable = True  # with const_std (the default) the losses draw nothing (a learned std: one seed per run)
+    soft_update_before_optimizer_step = True  # OGBench: the target moves towards the pre-update critic
     progress_metrics = {"value": "loss_value", "q": "loss_qvalue", "actor": "loss_actor"}
     curve_metrics = ("loss_value", "loss_qvalue", "loss_actor", "value/v_mean", "qvalue/q_mean", "actor/q_mean",
                      "actor/mse")

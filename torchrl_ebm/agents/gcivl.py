@@ -4,7 +4,8 @@ The value ``V_k(s, g)`` (an ensemble of 2 LN-MLPs with a Polyak target) is fitte
 (:class:`~torchrl_ebm.objectives.GoalConditionedValueLoss`) on value goals drawn from OGBench's
 mixture; the actor by AWR with ``adv = V(s', g) - V(s, g)``
 (:class:`~torchrl_ebm.objectives.GoalConditionedAWRLoss`) on actor goals (uniform future states).
-One Adam over both; the target moves after the optimizer step (OGBench's order).
+One Adam over both; the target moves towards the pre-update value (OGBench's order: its
+``target_update`` reads the parameters the gradient was taken at).
 
 OGBench's per-task settings (``task_settings.yaml``: discount 0.995 on giant mazes, stitch / explore
 actor goals) apply when the run's task is known, beneath any field the run sets itself.
@@ -37,6 +38,7 @@ class GCIVLAgent(Agent):
     name = "gcivl"
     method_names = {"gcivl": "GCIVL"}
     stackable = True  # the losses draw no random numbers
+    soft_update_before_optimizer_step = True  # OGBench: the target moves towards the pre-update value
     progress_metrics = {"value": "loss_value", "actor": "loss_actor"}
     curve_metrics = ("loss_value", "loss_actor", "value/v_mean", "value/adv_mean", "actor/weight_mean", "actor/mse")
     task_setting_fields = {"discount": ("loss.discount", "value_goals.discount", "actor_goals.discount"),

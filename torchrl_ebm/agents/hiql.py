@@ -13,8 +13,8 @@ value):
   ``z = phi(s, s_{min(t+25, g)})`` for the actor goal ``g`` with ``adv = V(s_{t+25}, g) - V(s, g)``.
 
 At test time ``z`` is the high-level mean re-normalised to ``sqrt(10)``, and the action the
-low-level mean for it (:class:`~torchrl_ebm.modules.HIQLPolicy`). One Adam; the target moves after
-the optimizer step. Per-task settings (alpha 10 / 10 on antmaze explore, discount 0.995 on giant
+low-level mean for it (:class:`~torchrl_ebm.modules.HIQLPolicy`). One Adam; the target moves towards
+the pre-update value (OGBench's order). Per-task settings (alpha 10 / 10 on antmaze explore, discount 0.995 on giant
 mazes, stitch / explore actor goals) come from ``task_settings.yaml``.
 """
 from __future__ import annotations
@@ -45,13 +45,14 @@ class HIQLAgent(Agent):
         >>> agent = HIQLAgent(HIQLAgent.make_config({"model": {"hidden": [16]}}), "pointmaze-medium-navigate")
         >>> [name for name, _ in agent.policies(None)]
         ['hiql']
-        >>> HIQLAgent.goal_sampling(agent.config)["target_offset"]
+        >>> HIQLAgent.goal_sampling(agent.config)["subgoal_offset"]
         25
     """
 
     name = "hiql"
     method_names = {"hiql": "HIQL"}
     stackable = True  # the losses draw nothing
+    soft_update_before_optimizer_step = True  # OGBench: the target moves towards the pre-update value
     progress_metrics = {"value": "loss_value", "low": "loss_low_actor", "high": "loss_high_actor"}
     curve_metrics = ("loss_value", "loss_low_actor", "loss_high_actor", "value/v_mean", "low_actor/adv_mean",
                      "high_actor/adv_mean", "low_actor/mse", "high_actor/mse")
@@ -92,10 +93,9 @@ class HIQLAgent(Agent):
 
     @classmethod
     def goal_sampling(cls, config: DictConfig) -> dict:
-        # high-level target s_{min(t+k, g)} (capped at the actor goal), low-level goal s_{min(t+k, end)}
-        return {**super().goal_sampling(config), "target_offset": int(config.subgoal_steps),
-                "cap_target_at_actor_goal": True, "target_key": "high_actor_target",
-                "uncapped_target_key": "low_actor_goal"}
+        # low-level goal s_{min(t+k, end)}, high-level target s_{min(t+k, g)} (OGBench's HGCDataset)
+        return {**super().goal_sampling(config), "subgoal_offset": int(config.subgoal_steps),
+                "subgoal_key": "low_actor_goal", "subgoal_target_key": "high_actor_target"}
 
     def __init__(self, config: DictConfig, task: OGBenchTask | str, *, data: OfflineData | None = None,
                  device: str | torch.device = "cpu"):

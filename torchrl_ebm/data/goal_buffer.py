@@ -46,8 +46,9 @@ class GoalRelabel(Transform):
         target_offset: int | None = None,
         cap_target_at_goal: bool = True,
         target_key: NestedKey = "target_observation",
-        cap_target_at_actor_goal: bool = False,
-        uncapped_target_key: NestedKey | None = None,
+        subgoal_offset: int | None = None,
+        subgoal_key: NestedKey = "low_actor_goal",
+        subgoal_target_key: NestedKey = "high_actor_target",
         generator: torch.Generator | None = None,
         index_key: NestedKey = "index",
         chunk_rows: int = 1 << 18,
@@ -59,14 +60,11 @@ class GoalRelabel(Transform):
             raise OGBenchInputError(f"target_offset must be >= 1, got {target_offset}")
         self.storage = storage
         self.target_offset = None if target_offset is None else int(target_offset)
-        if cap_target_at_actor_goal and (actor_goals is None or target_offset is None):
-            raise OGBenchInputError("cap_target_at_actor_goal needs actor_goals and target_offset")
-        if uncapped_target_key is not None and target_offset is None:
-            raise OGBenchInputError("uncapped_target_key needs target_offset")
-        # the actor-goal cap replaces the value-goal cap
-        self.cap_target_at_goal = bool(cap_target_at_goal) and not cap_target_at_actor_goal
-        self.cap_target_at_actor_goal = bool(cap_target_at_actor_goal)
-        self.uncapped_target_key = uncapped_target_key
+        if subgoal_offset is not None and (int(subgoal_offset) < 1 or actor_goals is None):
+            raise OGBenchInputError(f"subgoal_offset must be >= 1 and needs actor_goals, got {subgoal_offset}")
+        self.cap_target_at_goal = bool(cap_target_at_goal)
+        self.subgoal_offset = None if subgoal_offset is None else int(subgoal_offset)
+        self.subgoal_key, self.subgoal_target_key = subgoal_key, subgoal_target_key
         self.value_goals, self.actor_goals = value_goals, actor_goals
         self.reward_at_goal, self.reward_elsewhere = float(reward_at_goal), float(reward_elsewhere)
         self.observation_key, self.goal_key, self.actor_goal_key = observation_key, goal_key, actor_goal_key
@@ -87,15 +85,22 @@ class GoalRelabel(Transform):
     def target_rows(self, index: torch.Tensor, final: torch.Tensor, goal_index: torch.Tensor) -> torch.Tensor:
         """Rows whose *next* observation is ``s_{t + k}``, capped at the trajectory end and (when
         ``cap_target_at_goal``) at a future goal of the same trajectory, so the target never lies
-        beyond the goal (``goal_index``: the actor goal's rows with ``cap_target_at_actor_goal``)."""
+        beyond the goal."""
         row = torch.minimum(index + self.target_offset - 1, final)
-        if self.cap_target_at_goal or self.cap_target_at_actor_goal:
+        if self.cap_target_at_goal:
             ahead = (goal_index > index) & (goal_index <= final)
-            if self.cap_target_at_actor_goal:  # a goal at s_t itself: the target is s_t (HIQL's min(t + k, g))
-                previous = (index - 1).clamp_min(0)
-                ahead |= (goal_index == index) & (index > 0) & (self.final_index()[previous] == final)
             row = torch.where(ahead, torch.minimum(row, goal_index - 1), row)
         return row
+
+    def subgoal_rows(self, index: torch.Tensor, final: torch.Tensor,
+                     actor_index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """HIQL's (OGBench ``HGCDataset``) rows whose *observation* is the low-level goal
+        ``s_{min(t+k, f)}`` and the high-level target ``s_{min(t+k, g)}`` (``g`` the actor goal when it
+        lies at or after ``t`` in the same trajectory, else ``f``), ``f`` the trajectory's last source
+        row: a trajectory's final state ``s_T`` is never a goal, as in OGBench."""
+        low = torch.minimum(index + self.subgoal_offset, final)
+        same = (actor_index >= index) & (actor_index <= final)
+        return low, torch.where(same, torch.minimum(low, actor_index), low)
 
     def forward(self, data: TensorDictBase) -> TensorDictBase:
         index = data.get(self.index_key).reshape(-1).cpu()
@@ -105,14 +110,12 @@ class GoalRelabel(Transform):
         actor_index = None
         if self.actor_goals is not None:
             actor_index = sample_goal_indices(index, final, n, self.actor_goals, generator=self.generator)
-        target_row = uncapped_row = None
-        if self.target_offset is not None:
-            cap_at = actor_index if self.cap_target_at_actor_goal else goal_index
-            target_row = self.target_rows(index, final, cap_at)
-            if self.uncapped_target_key is not None:
-                uncapped_row = torch.minimum(index + self.target_offset - 1, final)
-        # one read of every row needed (value goals, actor goals, targets)
-        parts = [goal_index] + [r for r in (actor_index, target_row, uncapped_row) if r is not None]
+        target_row = self.target_rows(index, final, goal_index) if self.target_offset is not None else None
+        low_row = high_row = None
+        if self.subgoal_offset is not None:
+            low_row, high_row = self.subgoal_rows(index, final, actor_index)
+        # one read of every row needed (value goals, actor goals, targets, subgoals)
+        parts = [goal_index] + [r for r in (actor_index, target_row, low_row, high_row) if r is not None]
         rows = self.storage[torch.cat(parts)]
         b = index.shape[0]
         device = data.device
@@ -128,8 +131,9 @@ class GoalRelabel(Transform):
                 data.set(self.target_key, _to(rows[offset:offset + b].get(_next(self.observation_key)), device))
                 data.set("target_index", _to(target_row, device))
                 offset += b
-            if uncapped_row is not None:
-                data.set(self.uncapped_target_key, _to(rows[offset:offset + b].get(_next(self.observation_key)), device))
+            if low_row is not None:
+                data.set(self.subgoal_key, _to(rows[offset:offset + b].get(self.observation_key), device))
+                data.set(self.subgoal_target_key, _to(rows[offset + b:offset + 2 * b].get(self.observation_key), device))
         return data
 
     def _relabel(self, data, index, goal_index, goal, device) -> None:
@@ -198,10 +202,12 @@ class GoalConditionedReplayBuffer(TensorDictReplayBuffer):
         cap_target_at_goal (bool): cap the target at the value goal when that goal lies ahead in the
             same trajectory.
         target_key (NestedKey): key of the target observation.
-        cap_target_at_actor_goal (bool): cap the target at the *actor* goal instead (HIQL's high-level
-            target ``s_{min(t+k, g)}``; a goal elsewhere leaves ``s_{min(t+k, end)}``).
-        uncapped_target_key (NestedKey | None): also write ``s_{t+k}`` capped only at the trajectory
-            end under this key (HIQL's low-level goal).
+        subgoal_offset (int | None): HIQL's subgoal steps k: also write ``subgoal_key`` =
+            ``s_{min(t+k, f)}`` (the low-level goal) and ``subgoal_target_key`` = ``s_{min(t+k, g)}``
+            (the high-level target for the actor goal ``g``), as OGBench's ``HGCDataset``
+            (:meth:`subgoal_rows`).
+        subgoal_key (NestedKey): key of the low-level goal.
+        subgoal_target_key (NestedKey): key of the high-level target.
         generator (torch.Generator | None): a :class:`torch.Generator` for the goal draws (default: the global RNG).
         transform: applied to each batch after the goals are attached.
         **kwargs (Any): forwarded to :class:`~torchrl.data.TensorDictReplayBuffer`: ``storage``

@@ -5,7 +5,7 @@ from torchrl_ebm.modules.ensemble import StackedEnsemble
 from torchrl_ebm.modules.goal_actor import make_goal_actor
 from torchrl_ebm.modules.hiql import GoalRepresentation, HIQLPolicy, HIQLValue, LengthNormalize
 from torchrl_ebm.modules.hilbert import hilbert_value, HilbertEncoder
-from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp, xavier_uniform_init_
+from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp, variance_scaling_uniform_, xavier_uniform_init_
 from torchrl_ebm.modules.quasimetric import iqe_distance, LatentDynamicsCritic, QuasimetricValue
 from torchrl_ebm.modules.refine import refine, RefinementError, RefinementResult
 from torchrl_ebm.modules.skill import EnsembleValue, make_skill_actor, make_skill_critic, make_skill_value, SkillCritic
@@ -23,6 +23,7 @@ __all__ = [
     "FullPrecisionLinear",
     "make_mlp",
     "xavier_uniform_init_",
+    "variance_scaling_uniform_",
     "StackedEnsemble",
     "HilbertEncoder",
     "hilbert_value",

@@ -12,7 +12,7 @@ from torch import nn
 from torchrl.data import Bounded
 from torchrl.modules import IndependentNormal, ProbabilisticActor
 
-from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp
+from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp, variance_scaling_uniform_
 
 __all__ = ["make_goal_actor"]
 
@@ -40,7 +40,7 @@ def make_goal_actor(
     """OGBench's ``GCActor``: Gaussian ``N(mu(s, g), diag(sigma^2))`` on ``[observation, goal]``.
 
     Trunk: GELU MLP with the last hidden layer activated, no LayerNorm (OGBench's ``MLP(...,
-    activate_final=True)`` of the actor); mean head Xavier-initialised at 1e-2 scale; ``const_std``
+    activate_final=True)`` of the actor); mean head initialised as OGBench's ``default_init(1e-2)`` (variance scaled by 1e-2); ``const_std``
     (OGBench's default): sigma = 1, otherwise a learnable state-independent log-std initialised at 0
     (floored at exp(-5)). No tanh: deterministic actions are the mean, which the env clips to [-1, 1].
 
@@ -56,8 +56,7 @@ def make_goal_actor(
     trunk = make_mlp(observation_dim + goal_dim, num_cells[-1], num_cells[:-1], layer_norm=False, activation="gelu",
                      activate_last_layer=True)
     head = FullPrecisionLinear(num_cells[-1], action_dim)  # float32 means under mixed precision
-    nn.init.xavier_uniform_(head.weight)
-    head.weight.data.mul_(1e-2)
+    variance_scaling_uniform_(head.weight, 1e-2)  # OGBench's / HILP's default_init(1e-2)
     nn.init.zeros_(head.bias)
     scale = _UnitScale() if const_std else AddStateIndependentNormalScale(
         action_dim, scale_mapping="exp", scale_lb=math.exp(LOG_STD_MIN))

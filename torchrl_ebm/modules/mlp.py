@@ -7,7 +7,7 @@ import torch
 from torch import nn
 from torchrl.modules import MLP
 
-__all__ = ["ConcatInputs", "FullPrecisionLinear", "make_mlp", "xavier_uniform_init_"]
+__all__ = ["ConcatInputs", "FullPrecisionLinear", "make_mlp", "xavier_uniform_init_", "variance_scaling_uniform_"]
 
 _ACTIVATIONS = {"gelu": nn.GELU, "relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 
@@ -38,7 +38,8 @@ def make_mlp(
         layer_norm: LayerNorm after each hidden activation.
         activation: ``"gelu"`` (OGBench) or ``"relu"`` (HILP's actor trunk), ...
         activate_last_layer: also activate (and normalise) the output layer.
-        final_init_scale: scale the last layer's init (OGBench's actor head: 1e-2).
+        final_init_scale: variance scale of the last layer's init (:func:`variance_scaling_uniform_`;
+            OGBench's actor head: 1e-2).
 
     Examples:
         >>> net = make_mlp(2, 32, (64, 64))
@@ -75,9 +76,23 @@ def make_mlp(
     xavier_uniform_init_(net)
     last = [m for m in net.modules() if isinstance(m, nn.Linear)][-1]
     if final_init_scale is not None:
-        with torch.no_grad():
-            last.weight.mul_(final_init_scale)
+        variance_scaling_uniform_(last.weight, final_init_scale)
     return net
+
+
+def variance_scaling_uniform_(weight: torch.Tensor, scale: float) -> torch.Tensor:
+    """JAX's ``variance_scaling(scale, "fan_avg", "uniform")`` (OGBench's and HILP's ``default_init(scale)``):
+    uniform with variance ``scale * 2 / (fan_in + fan_out)``, i.e. Xavier-uniform times ``sqrt(scale)``
+    (the actors' mean heads use ``scale = 1e-2``: weights a tenth of Xavier's).
+
+    Examples:
+        >>> w = variance_scaling_uniform_(torch.empty(256, 256), 1e-2)
+        >>> round(float(w.abs().max()) / (6 / 512) ** 0.5, 1) <= 0.1
+        True
+    """
+    nn.init.xavier_uniform_(weight)
+    with torch.no_grad():
+        return weight.mul_(scale ** 0.5)
 
 
 def _linear(in_features: int, out_features: int, bias: bool = True, device=None, dtype=None,

@@ -13,7 +13,7 @@ from torchrl.data import Bounded
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
 from torchrl_ebm.modules.ensemble import StackedEnsemble
-from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp
+from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp, variance_scaling_uniform_
 
 __all__ = ["make_skill_actor", "make_skill_critic", "make_skill_value", "SkillCritic", "EnsembleValue"]
 
@@ -52,8 +52,7 @@ def make_skill_actor(
                  activate_last_layer=True),
     )
     head = FullPrecisionLinear(num_cells[-1], action_dim)  # float32 means under mixed precision
-    nn.init.xavier_uniform_(head.weight)
-    head.weight.data.mul_(1e-2)
+    variance_scaling_uniform_(head.weight, 1e-2)  # OGBench's / HILP's default_init(1e-2)
     nn.init.zeros_(head.bias)
     loc_net = ConcatInputs(nn.Sequential(trunk, head))
     module = TensorDictSequential(

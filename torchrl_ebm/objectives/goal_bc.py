@@ -33,8 +33,8 @@ class GoalConditionedBCLoss(LossModule):
         >>> td = TensorDict({"observation": torch.zeros(4, 2), "actor_goal": torch.ones(4, 2),
         ...                  "action": torch.zeros(4, 2)}, [4])
         >>> out = loss(td)
-        >>> round(out["loss_actor"].item(), 4)  # mean ~0, sigma 1: log(2 pi) for a 2-D action
-        1.8379
+        >>> round(out["loss_actor"].item(), 2)  # mean ~0, sigma 1: log(2 pi) = 1.8379 for a 2-D action
+        1.84
     """
 
     @dataclass

@@ -21,7 +21,7 @@ class GoalConditionedIQLLoss(LossModule):
         loss_value  = E[ L_tau( min_k Q̄_k(s, a, g) - V(s, g) ) ],           L_tau(u) = |tau - 1(u < 0)| u^2
         loss_qvalue = E[ sum_k ( Q_k(s, a, g) - (r + gamma (1 - d) V(s', g)) )^2 ],
 
-    with ``Q̄`` the Polyak target of the critic ensemble (stepped after the optimizer, OGBench's order)
+    with ``Q̄`` the Polyak target of the critic ensemble (stepped from the pre-update critic, OGBench's order)
     and ``V(s', g)`` the *online* value, read without gradient. Rewards and terminations are the
     relabelled ones (0 / -1 and ``g == s``, OGBench's ``gc_negative``).
 

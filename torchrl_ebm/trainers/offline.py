@@ -281,7 +281,7 @@ class OfflineTrainer:
             "task": self.task.name, "agent": agent.name, "method": agent.name, "seed": seed,
             "size": self.cfg.get("size", {}).get("name"), "steps": step, "batch_size": int(self.cfg.train.batch_size),
             **agent.extra_results(), **extra, "requires": self.required, "checkpoint": str(model_file(run_dir, agent.name)),
-            "task_settings": self.task_settings, "final": final,
+            "task_settings": self.task_settings, "threads": torch.get_num_threads(), "final": final,
             "config": {**OmegaConf.to_container(self.cfg, resolve=True), "seed": seed,
                        "agent": OmegaConf.to_container(self.agent_cfg, resolve=True)},  # the agent as trained
         }

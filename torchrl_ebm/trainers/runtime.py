@@ -14,7 +14,7 @@ import torch
 from torchrl_ebm.errors import OGBenchInputError
 
 __all__ = ["seed_everything", "resolve_device", "autocast", "PRECISIONS", "MetricMeans", "log_metrics",
-           "set_threads", "cpu_bfloat16_support", "SlowPrecisionWarning"]
+           "set_threads", "launcher_threads", "cpu_bfloat16_support", "SlowPrecisionWarning"]
 
 PRECISIONS = {"float32": None, "bfloat16": torch.bfloat16}
 
@@ -26,11 +26,39 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def set_threads(threads: int | None) -> None:
-    """``torch.set_num_threads`` when given: two processes with torch's default thread count on a
-    small machine slow each other's small ops down by ~80x (OpenMP spinning)."""
+def launcher_threads() -> int | None:
+    """Threads per job when this process is one job of a hydra multirun launched in parallel: the
+    machine's cores divided by the jobs that run at once (joblib's ``n_jobs``; submitit's
+    ``cpus_per_task``), at least 1; None outside such a sweep."""
+    import os
+
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        hc = HydraConfig.get()
+    except (ImportError, ValueError):  # not under hydra
+        return None
+    if str(hc.mode) != "RunMode.MULTIRUN":
+        return None
+    launcher = hc.launcher or {}
+    cores = os.cpu_count() or 1
+    if launcher.get("cpus_per_task"):  # submitit
+        return max(1, int(launcher.cpus_per_task))
+    n_jobs = launcher.get("n_jobs")  # joblib: -1 = every core
+    if n_jobs is not None:
+        n_jobs = cores if int(n_jobs) < 0 else int(n_jobs)
+        return max(1, cores // max(1, n_jobs))
+    return None
+
+
+def set_threads(threads: int | None) -> int | None:
+    """``torch.set_num_threads``: ``threads`` when given, else :func:`launcher_threads` under a parallel
+    hydra sweep (two processes with torch's default thread count on a small machine slow each other's
+    small ops down by ~80x, OpenMP spinning). Returns the count set (None: torch's default)."""
+    threads = int(threads) if threads else launcher_threads()
     if threads:
-        torch.set_num_threads(int(threads))
+        torch.set_num_threads(threads)
+    return threads
 
 
 def resolve_device(name: str) -> torch.device:
