@@ -124,7 +124,6 @@ def test_transition_energy_pickles_without_touching_the_original():
         torch.testing.assert_close(copy.state_dict()[k], v, rtol=0, atol=0)
 
 
-@pytest.mark.filterwarnings("ignore::FutureWarning")  # torchrl's collector notice about policy transforms
 def test_the_planner_runs_in_collector_and_parallel_env_workers():
     import gc
     from functools import partial
@@ -142,7 +141,8 @@ def test_the_planner_runs_in_collector_and_parallel_env_workers():
     policy = RefinementActor(planner, make_skill_actor(2, 4, 2, num_cells=(8,))).eval()  # (no power iterations)
     weights = {k: v.clone() for k, v in policy.state_dict().items()}
     make = EnvCreator(partial(make_ogbench_env, "pointmaze-medium-navigate", max_episode_steps=10))
-    collector = MultiSyncCollector([make, make], policy, frames_per_batch=20, total_frames=20)
+    collector = MultiSyncCollector([make, make], policy, frames_per_batch=20, total_frames=20,
+                                   auto_register_policy_transforms=False)  # our policies need no env transform
     try:
         (batch,) = list(collector)
     finally:
