@@ -57,3 +57,4 @@ nav:
       - torchrl_ebm.viz: api/viz.md
       - torchrl_ebm.agents: api/agents.md
       - torchrl_ebm.trainers: api/trainers.md
+      - torchrl_ebm.experts: api/experts.md

@@ -10,7 +10,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 API = ROOT / "docs" / "api"
 DIRECTIVE = re.compile(r"^:::\s+(\S+)", re.MULTILINE)
-SUBPACKAGES = ("data", "envs", "modules", "objectives", "planning", "evaluation", "viz", "agents", "trainers")
+SUBPACKAGES = ("data", "envs", "modules", "objectives", "planning", "evaluation", "viz", "agents", "trainers",
+               "experts")
 
 
 def _identifiers(page: Path) -> list[str]:
