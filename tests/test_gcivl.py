@@ -86,9 +86,13 @@ def test_the_agent_trains_and_stacks_seeds(small_navigate, compose_cfg, data_dir
     common = ["agent=gcivl", "size=tiny", "train.steps=12", "train.val_interval=6", "train.val_batches=1",
               "eval.episodes_per_task=1", "eval.max_episode_steps=5", "logger.backend=", f"data.data_dir={data_dir}",
               f"data.cache_dir={tmp_path / 'cache'}", "data.generate_if_missing=false"]
-    single = train(compose_cfg("train", [*common, "seed=1"]), tmp_path / "one", progress=False)
+    single = train(compose_cfg("train", [*common, "seed=1", "eval.interval=6"]), tmp_path / "one", progress=False)
     assert set(single["final"]) == {"gcivl"}
-    train(compose_cfg("train", [*common, "seeds=[0,1]", "train.val_interval=0"]), tmp_path / "stack", progress=False)
+    stack = train(compose_cfg("train", [*common, "seeds=[0,1]", "train.val_interval=0", "eval.interval=6"]),
+                  tmp_path / "stack", progress=False)
+    # periodic evaluations of a seed stack: each seed's parameters at that step, as its own run evaluates them
+    assert [h["step"] for h in stack[1]["history"]] == [h["step"] for h in single["history"]] == [6]
+    assert stack[1]["history"][0]["gcivl"]["episode_lengths"] == single["history"][0]["gcivl"]["episode_lengths"]
     a = load_agent(tmp_path / "one" / "gcivl_model.pt").state_dict()
     b = load_agent(tmp_path / "stack" / "seed1" / "gcivl_model.pt").state_dict()
     for k, v in a.items():  # targets included: the seed stack updates them as the single run does

@@ -344,7 +344,8 @@ class OfflineTrainer:
         """``seeds`` as one :class:`~torchrl_ebm.objectives.SeedStack`. Each seed consumes its own RNG
         stream exactly as a separate run with that seed does (model init, then per step: the batch,
         then :meth:`~torchrl_ebm.agents.Agent.prepare`'s draws), so seed ``s`` gets the data order and
-        numbers of that run (up to float rounding of batched matmuls). No validation batches."""
+        numbers of that run (up to float rounding of batched matmuls). No validation batches; periodic
+        evaluations (``eval.interval``) evaluate each seed's current parameters (``history``)."""
         cfg, device, seeds = self.cfg, self.device, self.seeds
         self._start()
         data = self._data()  # opened once: building the buffers draws no random numbers
@@ -387,9 +388,18 @@ class OfflineTrainer:
             run.values["step"] = at_step
             checkpoint.save(path)
 
+        histories = {s: [] for s in seeds}
+
+        def periodic(at_step: int):  # each seed's current parameters, evaluated as its own run would be
+            for i, s in enumerate(seeds):
+                result = self._evaluate(stack.load_into(i, agents[i]), data, s, progress=False)
+                histories[s].append({"step": at_step, **result})
+                log_metrics(logger, {f"seed{s}/{k}": v for k, v in flat_evaluation(result).items()}, at_step)
+
         logger = self._logger(self.run_dir)
         start = time.perf_counter()
-        step, stopped = self._loop(step=step, sample=sample, update=update, checkpoint=save, logger=logger)
+        step, stopped = self._loop(step=step, sample=sample, update=update, checkpoint=save, logger=logger,
+                                   periodic=periodic)
         if stopped:
             return {"stopped_at": step}
         seconds = time.perf_counter() - start
@@ -401,7 +411,7 @@ class OfflineTrainer:
             save_agent(model_file(run, agent.name), agent, step=step)
             final = self._evaluate(agent, data, s, progress=self.progress)
             log_metrics(logger, {f"seed{s}/{k}": v for k, v in flat_evaluation(final).items()}, step)
-            out[s] = self._results(agent, run, s, step, final, history=[],
+            out[s] = self._results(agent, run, s, step, final, history=histories[s],
                                    trained_with={"seed_stack": seeds, "train_seconds_all_seeds": seconds})
         return out
 
