@@ -19,3 +19,16 @@ def test_energy_shaping_in_another_agent_moves_the_plan_to_the_target():
     # with the untrained energy, and nearer than not moving at all.
     assert out["after"] < out["before"]
     assert out["after"] < 0.5 * out["stay"]
+
+
+def test_online_fine_tuning_runs_under_torchrls_trainer(compose_cfg, compose_train, tmp_path):
+    from torchrl_ebm.agents import load_agent
+    from torchrl_ebm.trainers.pipeline import run_pipeline
+
+    cfg = compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}"])
+    run_pipeline(cfg, tmp_path / "run", compose_stage=compose_train, progress=False)
+    example = _load("online_finetune_with_trainer")
+    out = example.main(tmp_path / "run" / "ebm" / "ebm_model.pt", out=tmp_path / "online", frames=40,
+                       frames_per_batch=20, optim_steps_per_batch=2, episodes=1, max_episode_steps=10, verbose=False)
+    assert 0.0 <= out["before"] <= 1.0 and 0.0 <= out["after"] <= 1.0
+    assert load_agent(out["model"]).name == "ebm"  # the fine-tuned agent is an ordinary model file
