@@ -57,5 +57,22 @@ def test_table_recipe_finds_the_methods_through_the_registry(tmp_path):
     _result(tmp_path / "runs" / "a" / "results.json", "pointmaze-medium-navigate", 0, 0.6, 0.4)
     out = subprocess.run([sys.executable, str(RECIPES / "table.py"), f"runs=[{tmp_path}/runs/**/results.json]",
                           f"out={tmp_path / 'out'}"], capture_output=True, text=True, check=True, cwd=tmp_path).stdout
-    assert "| dataset | HILP | EBM planner |" in out
+    assert "| dataset | HILP (ours) | EBM planner (ours) |" in out
     assert "1 result files" in out
+
+
+def test_each_measured_column_states_the_budget_of_the_run_that_trained_it(tmp_path):
+    def stage(name, agent, steps, methods):
+        p = tmp_path / name / "results.json"
+        p.parent.mkdir(parents=True)
+        p.write_text(json.dumps({"task": "pointmaze-medium-navigate", "seed": 0, "size": "cpu", "agent": agent,
+                                 "steps": steps, "batch_size": 256,
+                                 "final": {m: {"overall": 0.5, "episodes_per_task": 50} for m in methods}}))
+
+    stage("hilp", "hilp", 30000, ["hilp", "hilp_plan"])
+    stage("ebm", "ebm", 10000, ["ebm", "hilp"])  # re-evaluates HILP on its own episodes
+    table([str(tmp_path / "**" / "results.json")], tmp_path / "out")
+    md = (tmp_path / "out" / "table.md").read_text()
+    assert "- HILP: 30000 steps x batch 256, 50 episodes/task (cpu)" in md  # not the energy model's 10000
+    assert "- EBM planner: 10000 steps x batch 256, 50 episodes/task (cpu)" in md
+    assert "- HILP-Plan: 30000 steps" in md

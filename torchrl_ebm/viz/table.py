@@ -41,6 +41,26 @@ def collect(paths: list[str], size: str | None = None, *, names: dict[str, str])
     return table
 
 
+def budgets(paths: list[str], size: str | None = None, *, names: dict[str, str]) -> dict[str, list[str]]:
+    """``{method: ["steps x batch, N episodes/task (size)", ...]}``: the distinct budgets behind each
+    measured method (a pipeline file's methods take their stage's budget)."""
+    out: dict[str, set] = defaultdict(set)
+    for path in paths:
+        res = json.loads(Path(path).read_text())
+        if size is not None and res.get("size") != size:
+            continue
+        if "final" not in res or "steps" not in res:  # a pipeline summary: its stage files carry the budgets
+            continue
+        for method, ev in res["final"].items():
+            # a method's budget is that of the run whose agent owns it (hilp, hilp_plan: the HILP run, not
+            # the energy model's run that re-evaluates HILP on its episodes)
+            own = method == res.get("agent") or method.startswith(f"{res.get('agent')}_")
+            if method in names and own and isinstance(ev, dict) and "overall" in ev:
+                out[method].add(f"{res['steps']} steps x batch {res.get('batch_size')}, "
+                                f"{ev.get('episodes_per_task')} episodes/task ({res.get('size')})")
+    return {m: sorted(v) for m, v in out.items()}
+
+
 def summarise(table: dict, names: dict[str, str]) -> tuple[list[str], list[str], dict]:
     tasks = sorted({t for t, _ in table}, key=lambda n: (get_task(n).agent, get_task(n).dataset_type,
                                                            ("medium", "large", "giant").index(get_task(n).maze)))
@@ -52,9 +72,10 @@ def summarise(table: dict, names: dict[str, str]) -> tuple[list[str], list[str],
     return tasks, methods, cells
 
 
-def write_table(out: Path, tasks, methods, cells, published: dict, names: dict[str, str]) -> None:
+def write_table(out: Path, tasks, methods, cells, published: dict, names: dict[str, str],
+                budget: dict[str, list[str]] | None = None) -> None:
     pub_methods = sorted({m for t in tasks for m in published.get(t, {})})
-    header = ["dataset"] + [names[m] for m in methods] + [f"{m} (published)" for m in pub_methods]
+    header = ["dataset"] + [f"{names[m]} (ours)" for m in methods] + [f"{m} (published)" for m in pub_methods]
     rows = []
     for t in tasks:
         row = [t]
@@ -71,7 +92,11 @@ def write_table(out: Path, tasks, methods, cells, published: dict, names: dict[s
     ] + [f"{np.mean([published[t][m][0] for t in tasks if m in published.get(t, {})]):.1f}" for m in pub_methods]
     rows.append(avg)
     md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + ["| " + " | ".join(r) + " |" for r in rows]
-    md += ["", "Success rate (%), mean ± std over seeds (number of seeds); published columns: OGBench paper, 8 seeds."]
+    md += ["", "Success rate (%), mean ± std over seeds (number of seeds), measured with this project's code; "
+           "published columns: OGBench paper, 8 seeds, 1M steps x batch 1024."]
+    if budget:
+        md += ["", "Budgets of the measured columns:", ""]
+        md += [f"- {names[m]}: " + "; ".join(budget[m]) for m in methods if m in budget]
     atomic_write_text(out / "table.md", "\n".join(md))
     with open(out / "table.csv", "w", newline="") as f:
         csv.writer(f).writerows([header] + rows)
@@ -124,7 +149,7 @@ def build_table(run_globs: list[str], out: str | Path, size: str | None = None, 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tasks, methods, cells = summarise(collect(paths, size, names=names), names)
-    write_table(out, tasks, methods, cells, published or {}, names)
+    write_table(out, tasks, methods, cells, published or {}, names, budgets(paths, size, names=names))
     save_figure(plot_maze_size(tasks, methods, cells, names), out / "success_vs_maze_size.png")
     save_figure(plot_categories(tasks, methods, cells, names), out / "success_per_category.png")
     return {"files": paths, "tasks": tasks, "methods": methods,
