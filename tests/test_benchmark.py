@@ -42,7 +42,7 @@ def test_benchmark_runs_every_agent_at_tiny_size(compose_cfg, compose_train):
 def test_the_reference_is_timed_in_the_run_and_ratios_come_from_it(compose_cfg, compose_train, tmp_path):
     # a stand-in for update_throughput.py: prints the JSON line the real one prints
     script = tmp_path / "update_throughput.py"
-    script.write_text("import sys, json\nrates = {'gciql': 4.0, 'crl': 2.0}\n"
+    script.write_text("import sys, json\nrates = {'gciql': 4.0, 'crl': 2.0, 'hiql': 8.0}\n"
                       "print(json.dumps({'agent': sys.argv[1], 'size': sys.argv[2], 'steps_per_s': rates[sys.argv[1]]}))\n")
     cfg = _tiny(compose_cfg, "sizes=[cpu]", "agents=[gciql,hilp,crl]", "precisions=[float32]", "seed_stack_sizes=[]",
                 "eval_agent=gciql", "timed_steps=1", "timed_rounds=1", "warmup_steps=0",
@@ -56,6 +56,8 @@ def test_the_reference_is_timed_in_the_run_and_ratios_come_from_it(compose_cfg, 
         # per FLOP against the reference agent's FLOPs, counted on our agent of that name
         assert ref["flops_per_step"] == cpu[theirs]["flops_per_step"]
     assert abs(cpu["gciql"]["reference"]["flop_ratio"] - cpu["gciql"]["reference"]["ratio"]) < 1e-9
+    # HILP is compared with HIQL too (listed in reference.compare): timed in the same run, its own ratio
+    assert abs(cpu["hilp"]["references"]["hiql"]["ratio"] - cpu["hilp"]["steps_per_second"] / 8.0) < 1e-9
     assert "GCIQL 4.00" in to_markdown(res)
     broken = _tiny(compose_cfg, "sizes=[cpu]", "agents=[gcbc]", "precisions=[float32]", "seed_stack_sizes=[]",
                    "eval_agent=gcbc", "timed_steps=1", "timed_rounds=1", "warmup_steps=0",

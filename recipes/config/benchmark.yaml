@@ -36,7 +36,7 @@ reference:
     crl: crl
     hiql: hiql
     qrl: qrl
-    hilp: gciql             # the comparable update (HILP's value + IQL critic + AWR actor)
+    hilp: [gciql, hiql]     # comparable updates (HILP: a goal-conditioned value, an IQL critic, an AWR actor)
     ebm: crl                # contrastive-style energy loss
 
 hydra:

@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable
 
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, ListConfig
 from tensordict import TensorDict
 from torch.utils._python_dispatch import TorchDispatchMode
 from torch.utils.flop_counter import flop_registry
@@ -214,6 +214,16 @@ def _reference_ready(ref: DictConfig | None) -> str | None:
     return None
 
 
+def _compared(ref_cfg: DictConfig | None, name: str) -> list[str]:
+    """The reference agents ``name`` is compared with (``reference.compare``: a name or a list)."""
+    if not ref_cfg:
+        return []
+    value = (ref_cfg.get("compare") or {}).get(name)
+    if value is None:
+        return []
+    return [str(v) for v in value] if isinstance(value, (list, tuple, ListConfig)) else [str(value)]
+
+
 def run_benchmark(cfg: DictConfig, compose_run: Callable[[list[str]], DictConfig]) -> dict:
     """Every agent of ``cfg.agents`` at every size of ``cfg.sizes``; ``compose_run(overrides)`` gives the
     training config of ``agent=<name> size=<size>`` (plus ``cfg.agent_overrides[<name>]``).
@@ -247,28 +257,30 @@ def run_benchmark(cfg: DictConfig, compose_run: Callable[[list[str]], DictConfig
                 e["gflops_per_second"] = e["flops_per_step"] * e["steps_per_second"] / 1e9
                 e["fraction_of_peak"] = e["gflops_per_second"] / peaks[precision]
                 entry[_entry(name, precision)] = e
-            ref_agent = (ref_cfg.get("compare") or {}).get(name) if ref_cfg else None
-            if not_ready is None and ref_agent and size in ("cpu", "paper"):
-                key = f"{ref_agent}/{size}"
-                if key not in reference_cache:
-                    reference_cache[key] = reference_steps_per_second(ref_cfg, ref_agent, size)
-                res["reference"]["runs"][key] = reference_cache[key]
+            for ref_agent in _compared(ref_cfg, name):
+                if not_ready is None and size in ("cpu", "paper"):
+                    key = f"{ref_agent}/{size}"
+                    if key not in reference_cache:
+                        reference_cache[key] = reference_steps_per_second(ref_cfg, ref_agent, size)
+                    res["reference"]["runs"][key] = reference_cache[key]
             entry["decision"][name] = bench_decision(run, cfg)
             if size in cfg.seed_stack_sizes and get_agent(name).stackable:
                 entry.setdefault("seed_stack", {})[name] = bench_seed_stack(run, cfg)
         for name in cfg.agents:  # ratios once every agent of the size is timed (per-FLOP needs the namesake)
-            ref_agent = (ref_cfg.get("compare") or {}).get(name) if ref_cfg else None
-            ref = res["reference"]["runs"].get(f"{ref_agent}/{size}")
-            if ref is None or "steps_per_s" not in ref:
-                continue
-            for precision in cfg.precisions:
-                e = entry[_entry(name, precision)]
-                rate = float(ref["steps_per_s"])
-                e["reference"] = {"agent": ref_agent, "steps_per_second": rate, "ratio": e["steps_per_second"] / rate}
-                namesake = entry.get(ref_agent)  # our float32 agent of the reference's name: the same networks
-                if namesake is not None:
-                    e["reference"]["flops_per_step"] = namesake["flops_per_step"]
-                    e["reference"]["flop_ratio"] = e["gflops_per_second"] / (rate * namesake["flops_per_step"] / 1e9)
+            for ref_agent in _compared(ref_cfg, name):
+                ref = res["reference"]["runs"].get(f"{ref_agent}/{size}")
+                if ref is None or "steps_per_s" not in ref:
+                    continue
+                for precision in cfg.precisions:
+                    e = entry[_entry(name, precision)]
+                    rate = float(ref["steps_per_s"])
+                    r = {"agent": ref_agent, "steps_per_second": rate, "ratio": e["steps_per_second"] / rate}
+                    namesake = entry.get(ref_agent)  # our float32 agent of the reference's name: the same networks
+                    if namesake is not None:
+                        r["flops_per_step"] = namesake["flops_per_step"]
+                        r["flop_ratio"] = e["gflops_per_second"] / (rate * namesake["flops_per_step"] / 1e9)
+                    e.setdefault("reference", r)  # the first comparison; every one under "references"
+                    e.setdefault("references", {})[ref_agent] = r
         res["sizes"][size] = entry
     res["evaluation"] = bench_eval(runs[(cfg.sizes[0], cfg.eval_agent)], cfg)
     res["matmul_peak_gflops_after"] = matmul_peak_gflops()
@@ -296,6 +308,11 @@ def to_markdown(res: dict) -> str:
             lines.append(f"| {size} | {key.split('_bfloat16')[0]} | {x['precision']} | {x['steps_per_second']:.1f} | "
                          f"{x['flops_per_step'] / 1e9:.2f} | {x['gflops_per_second']:.1f} | "
                          f"{100 * x['fraction_of_peak']:.0f} | " + ref_cols)
+    for size, e in res["sizes"].items():
+        for key, x in e.items():
+            for agent, r in list((x.get("references") or {}).items())[1:] if isinstance(x, dict) else []:
+                lines.append(f"\n{size} {key}: also {agent.upper()} {r['steps_per_second']:.2f} steps/s, ratio "
+                             f"{r['ratio']:.2f}" + (f", per FLOP {r['flop_ratio']:.2f}" if "flop_ratio" in r else ""))
     for key, r in res.get("reference", {}).get("runs", {}).items():
         if "error" in r:
             lines.append(f"\nReference {key} failed: {r['error']}")
