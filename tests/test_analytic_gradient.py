@@ -130,3 +130,27 @@ def test_mixed_precision_keeps_float32_energies_and_gradients():
         e16, g16 = composed_energy_and_grad(energy, z_t, x, z_g)
     assert e16.dtype == g16.dtype == torch.float32
     assert (g16 - g32).abs().max() <= 0.02 * g32.abs().max()  # bfloat16 hidden layers: ~3 significant digits
+
+
+def test_planning_caches_the_normalised_weights_and_notices_every_change():
+    from torchrl_ebm.modules import TransitionEnergy
+
+    torch.manual_seed(0)
+    energy = TransitionEnergy(4, num_cells=(8, 8)).eval()
+    z, z2 = torch.randn(5, 4), torch.randn(5, 4)
+
+    with torch.no_grad():
+        first = energy.energy_and_input_grads(z, z2)
+        assert energy._weight_cache is not None
+        cached = energy._weight_cache[1]
+        energy.energy_and_input_grads(z, z2)
+        assert energy._weight_cache[1] is cached  # reused between decisions
+        energy.net[0].parametrizations.weight.original.add_(torch.randn(8, 12))  # any change of the parameters ...
+        second = energy.energy_and_input_grads(z, z2)
+    assert energy._weight_cache[1] is not cached  # ... rebuilds them
+    want = [m.weight.detach() for m in energy._linears]
+    for got, w in zip(energy._weight_cache[1], want):
+        torch.testing.assert_close(got, w)
+    assert not torch.allclose(first[0], second[0])
+    with torch.enable_grad():  # with gradients (training), the weights are always the live ones
+        assert energy.train()._effective_weights()[0].requires_grad

@@ -124,6 +124,7 @@ class TransitionEnergy(nn.Module):
         # the layer structure is fixed here: the analytic gradient's per-call bookkeeping is done once
         self._linears = [m for m in self.net if isinstance(m, nn.Linear)]
         self._activations = tuple(type(m) for m in self.net if not isinstance(m, nn.Linear))
+        self._weight_cache = None  # eval-mode W / sigma (not state: rebuilt after any change)
 
     def forward(self, z: torch.Tensor, z_next: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([z, z_next, z_next - z], -1)).squeeze(-1)
@@ -158,8 +159,24 @@ class TransitionEnergy(nn.Module):
                 f"use autograd, as composed_value_and_grad does by returning None"
             )
         fn = _compiled_energy_and_input_grads() if compiled else _energy_and_input_grads
-        return fn([m.weight for m in self._linears], [m.bias for m in self._linears],
+        return fn(self._effective_weights(), [m.bias for m in self._linears],
                   tuple(a.__name__ for a in self._activations), z, z_next)
+
+    def _effective_weights(self) -> list[torch.Tensor]:
+        """The spectrally normalised weights ``W / sigma``. In eval mode without gradients (planning)
+        spectral norm runs no power iteration, so they only change with the parameters or the ``u``,
+        ``v`` buffers: they are cached against those tensors' versions instead of being divided out at
+        every decision."""
+        if self.training or torch.is_grad_enabled():
+            return [m.weight for m in self._linears]
+        sources = []
+        for m in self._linears:
+            sn = m.parametrizations.weight
+            sources += [sn.original, *(b for b in sn[0].buffers())]
+        key = tuple((t.data_ptr(), t._version, t.device) for t in sources)
+        if self._weight_cache is None or self._weight_cache[0] != key:
+            self._weight_cache = (key, [m.weight.detach() for m in self._linears])
+        return self._weight_cache[1]
 
     def as_module(
         self, in_keys: Sequence[NestedKey] = ("latent", "subgoal_latent"), out_key: NestedKey = "energy"
