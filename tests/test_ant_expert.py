@@ -31,6 +31,9 @@ def test_sac_trains_resumes_and_saves_an_expert_the_generator_loads(compose_cfg,
     more = train_ant_expert(compose_cfg("ant_expert", [*[o for o in cfg_overrides(cfg)], "env_steps=300"]), tmp_path,
                             progress=False)
     assert more["env_steps"] == 300 and more["updates"] == 201  # resumed: 100 more steps and updates
+    again = train_ant_expert(compose_cfg("ant_expert", [*[o for o in cfg_overrides(cfg)], "env_steps=300"]), tmp_path,
+                             progress=False)
+    assert again["env_steps"] == 300 and again["updates"] == 201  # finished: not trained further
     actor = load_ant_expert(tmp_path / "ant_expert.pt")
     policy = pickle.loads(pickle.dumps(AntDirectionPolicy(tmp_path / "ant_expert.pt")))  # worker processes
     a = policy(np.zeros(29), np.array([1.0, 0.0]))

@@ -29,7 +29,7 @@ def _planner():
 def test_the_refinement_actor_is_collected_into_episodes_and_an_ogbench_file(workers, tmp_path):
     policy = RefinementActor(_planner(), make_skill_actor(2, 4, 2, num_cells=(8,))).eval()
     episodes = collect_episodes(policy, "pointmaze-medium-navigate", episodes=3, workers=workers,
-                                max_episode_steps=8, progress=False)
+                                task_ids=list(range(1, workers + 1)), max_episode_steps=8, progress=False)
     assert len(episodes) == 3
     for ep in episodes:  # whole episodes: the time limit (or the goal) ends each, nothing after it
         assert ep.shape[0] <= 8 and bool(ep["next", "done"][-1]) and not bool(ep["next", "done"][:-1].any())
@@ -64,7 +64,11 @@ def test_the_collect_recipe_writes_a_buffer_a_dataset_and_a_summary(small_naviga
                                 f"data.data_dir={data_dir}", f"data.cache_dir={tmp_path / 'cache'}",
                                 "data.generate_if_missing=false"]), run, progress=False)
     cfg = compose_cfg("collect", [f"checkpoint={run / 'gcbc_model.pt'}", "episodes=2", "max_episode_steps=6",
-                                  "workers=2"])
+                                  "workers=2", "task_ids=[1,2]"])
+    from torchrl_ebm.errors import OGBenchInputError
+    with pytest.raises(OGBenchInputError, match="needs at least 2 workers"):
+        collect_checkpoint(compose_cfg("collect", [f"checkpoint={run / 'gcbc_model.pt'}", "task_ids=[1,2]"]),
+                           tmp_path / "refused", progress=False)
     out = collect_checkpoint(cfg, tmp_path / "collect", progress=False)
     summary = json.loads((tmp_path / "collect" / "collect.json").read_text())
     assert summary["episodes"] == 2 and summary["policy"] == "gcbc" and len(summary["lengths"]) == 2

@@ -102,6 +102,9 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
     assert paper_stage["relabel"] is None and paper_stage["requires"]["hilp_checkpoint"]["sha256"] == \
         json.loads((run / "ebm" / "results.json").read_text())["requires"]["hilp_checkpoint"]["sha256"]
     assert (run / "figures" / "ebm_paper_energy_landscape.png").exists()
+    # a stage trained on a model file that has since changed is left out of the summary, and said so
+    gcbc_again = run_pipeline(gcbc_cfg, run, compose_stage=compose_train, progress=False)
+    assert "ebm" in gcbc_again["other_stages"] and not gcbc_again["stale_stages"]
     # a finished stage is not silently reused under another config
     changed = compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}",
                                              "size.batch_size=32"])
@@ -113,6 +116,8 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
     blob = torch.load(hilp_file, weights_only=False)
     blob["step"] += 1
     torch.save(blob, hilp_file)
+    stale = run_pipeline(gcbc_cfg, run, compose_stage=compose_train, progress=False)
+    assert {"ebm", "ebm_paper"} <= set(stale["stale_stages"]) and "ebm" not in stale["evaluation"]
     with pytest.raises(OGBenchInputError, match="another hilp model"):
         run_pipeline(cfg, run, compose_stage=compose_train, progress=False)
     # an energy model is never reused on top of a retrained HILP model

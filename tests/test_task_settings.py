@@ -57,3 +57,14 @@ def test_a_malformed_rule_is_named(monkeypatch, tmp_path):
     finally:
         monkeypatch.undo()
         registry.task_setting_rules.cache_clear()
+
+
+def test_a_goal_mixture_the_run_sets_is_kept_whole_and_awr_keeps_its_temperature():
+    cls = get_agent("gciql")
+    # the run's own actor goals on an explore dataset: none of the rule's probabilities leak in
+    cfg = merge_config(cls, {"actor_goals": {"p_trajectory": 0.7, "p_random": 0.3}}, task="antmaze-medium-explore")
+    assert (cfg.actor_goals.p_trajectory, cfg.actor_goals.p_random) == (0.7, 0.3)
+    assert cfg.loss.alpha == 0.01  # the other rules still apply
+    # OGBench's per-dataset alpha is DDPG+BC's weight: GCIQL's AWR variant keeps its temperature
+    awr = merge_config(cls, {"loss": {"actor_loss": "awr"}}, task="pointmaze-medium-navigate")
+    assert awr.loss.alpha == 0.3

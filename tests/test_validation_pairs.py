@@ -21,7 +21,7 @@ def test_the_committed_pairs_are_the_seeded_draw(maze):
     assert len(pairs) == 2 * len(evals) and len({(tuple(p["init_ij"]), tuple(p["goal_ij"])) for p in pairs}) == len(pairs)
     for p in pairs:
         a, b = tuple(p["init_ij"]), tuple(p["goal_ij"])
-        assert (a, b) not in evals and layout.cell_distance(a, b) == p["cells"]
+        assert (a, b) not in evals and (b, a) not in evals and layout.cell_distance(a, b) == p["cells"]
         k = int(p["like"][4:]) - 1
         assert abs(p["cells"] - layout.cell_distance(*evals[k])) <= 1  # as far apart as the task it copies
 

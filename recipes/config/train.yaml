@@ -13,7 +13,7 @@ defaults:
 task: pointmaze-medium-navigate   # (agent=ebm: null, the HILP model's task)
 task_settings: true        # apply OGBench's per-task agent settings (torchrl_ebm/agents/task_settings.yaml:
                            # alpha per dataset, discount 0.995 on giant mazes, stitch / explore actor goals);
-                           # a field set on the command line always wins
+                           # a field you set to another value than its default wins (false: no rules)
 seed: 0
 seeds: null               # a list of seeds: one vmapped SeedStack run (agents whose loss draws no random numbers)
 device: cpu               # cpu | cuda

@@ -190,6 +190,12 @@ class Agent(nn.Module, metaclass=abc.ABCMeta):
         return out
 
     @classmethod
+    def filter_task_settings(cls, settings: dict[str, Any], config: DictConfig) -> dict[str, Any]:
+        """The task settings that apply to this config (e.g. GCIQL's per-dataset alpha is a DDPG+BC
+        weight: not for its AWR variant). Default: all."""
+        return settings
+
+    @classmethod
     def goal_sampling(cls, config: DictConfig) -> dict[str, Any]:
         """:class:`~torchrl_ebm.data.GoalConditionedReplayBuffer` keyword arguments for this agent."""
         return {"value_goals": goal_sampling_from_config(config.get("value_goals")),

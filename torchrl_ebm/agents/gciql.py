@@ -79,6 +79,13 @@ class GCIQLAgent(Agent):
             },
         }
 
+    @classmethod
+    def filter_task_settings(cls, settings: dict, config: DictConfig) -> dict:
+        # OGBench's per-dataset alpha is the DDPG+BC weight; the AWR variant keeps its own temperature
+        if config.loss.actor_loss != "ddpgbc":
+            settings = {k: v for k, v in settings.items() if k != "loss.alpha"}
+        return settings
+
     def __init__(self, config: DictConfig, task: OGBenchTask | str, *, data: OfflineData | None = None,
                  device: str | torch.device = "cpu"):
         super().__init__(config, task)

@@ -97,7 +97,10 @@ def merge_config(cls: type, overrides: dict | DictConfig | None, *, task=None) -
 
     With ``task``, the agent's per-task settings (:meth:`~torchrl_ebm.agents.Agent.task_settings`,
     OGBench's per-dataset flags) go in between: they replace defaults, never a field that
-    ``overrides`` sets to something other than its default.
+    ``overrides`` sets to something other than its default (a goal mixture counts as one field: a
+    run that sets any of its probabilities keeps its own). A value equal to the default cannot be
+    told from the default: to force it where a rule changes it, turn the rules off
+    (``task_settings=false`` in the recipes, ``task=None`` here).
     """
     if OmegaConf.is_config(overrides):  # a node of a run config: its interpolations point into the run
         overrides = OmegaConf.to_container(overrides, resolve=True)
@@ -112,13 +115,23 @@ def merge_config(cls: type, overrides: dict | DictConfig | None, *, task=None) -
                                 f"{sorted(base.keys())}, documented in {cls.__module__})") from err
     OmegaConf.set_struct(merged, False)
     if task is not None:
-        for field, value in cls.task_settings(task).items():
-            if OmegaConf.select(overrides, field) is None or \
-                    OmegaConf.select(overrides, field) == OmegaConf.select(base, field):
-                OmegaConf.update(merged, field, value, merge=False)
+        def own(field: str) -> bool:  # a field the run set to something other than its default
+            value = OmegaConf.select(overrides, field)
+            return value is not None and value != OmegaConf.select(base, field)
+
+        settings = cls.filter_task_settings(cls.task_settings(task), merged)
+        for field, value in settings.items():
+            group = field.rsplit(".", 1)[0] if field.endswith(_GROUP_FIELDS) else None
+            # a goal mixture is one setting: any of its fields set by the run keeps the run's whole mixture
+            if own(field) or (group is not None and any(own(f"{group}.{k}") for k in _GROUP_FIELDS)):
+                continue
+            OmegaConf.update(merged, field, value, merge=False)
     if module is not None:
         merged.module = module
     return merged
+
+
+_GROUP_FIELDS = ("p_current", "p_trajectory", "p_random")
 
 
 @functools.cache

@@ -1,7 +1,7 @@
 """Validation start/goal cell pairs: where settings are chosen, never on the five evaluation tasks.
 
 Each maze gets two pairs of free cells per evaluation task, drawn with a fixed seed at that task's
-BFS distance, none of them an evaluation task. The pairs are kept in ``validation_pairs.json`` beside this file (a test checks that
+BFS distance, none of them an evaluation task or its reverse. The pairs are kept in ``validation_pairs.json`` beside this file (a test checks that
 :func:`draw_validation_pairs` reproduces it), so every session tunes on the same pairs; evaluate a
 model on them with ``recipes/evaluate.py pairs=validation``
 (:func:`~torchrl_ebm.evaluation.evaluate_goal_policy` with ``pairs=``).
@@ -42,7 +42,8 @@ def evaluation_cell_pairs(maze: str) -> tuple[tuple[tuple[int, int], tuple[int, 
 def draw_validation_pairs(maze: str, *, pairs_per_task: int = 2, seed: int = 0) -> list[dict]:
     """``pairs_per_task`` pairs per evaluation task, ``{"init_ij", "goal_ij", "cells", "like"}``: free
     cells of ``maze`` at that task's BFS distance (``cells``; the nearest distance that has pairs
-    when none has it exactly), drawn with ``seed``, distinct, none an evaluation task (``like``
+    when none has it exactly), drawn with ``seed``, distinct, none an evaluation task or an evaluation
+    task reversed (``like``
     names the task whose distance it copies). So the validation pairs are as hard, in maze distance,
     as the evaluation tasks.
 
@@ -55,11 +56,12 @@ def draw_validation_pairs(maze: str, *, pairs_per_task: int = 2, seed: int = 0) 
 
     layout = maze_layout(maze)
     evals = evaluation_cell_pairs(maze)
+    excluded = set(evals) | {(b, a) for a, b in evals}  # point-mass dynamics are symmetric: no reversed task
     cells = layout.free_cells
     by_distance: dict[int, list] = {}
     for a in cells:
         for b in cells:
-            if a != b and (a, b) not in evals:
+            if a != b and (a, b) not in excluded:
                 by_distance.setdefault(layout.cell_distance(a, b), []).append((a, b))
     rng = np.random.default_rng(seed)
     out, taken = [], set()
@@ -93,7 +95,7 @@ def _write_file(pairs_per_task: int = 2, seed: int = 0) -> None:
 
     mazes = {maze: draw_validation_pairs(maze, pairs_per_task=pairs_per_task, seed=seed) for maze in MAZES}
     lines = ["{", f' "pairs_per_task": {pairs_per_task}, "seed": {seed},',
-             ' "rule": "free cells at each evaluation task\'s BFS distance, distinct, no evaluation task",',
+             ' "rule": "free cells at each evaluation task\'s BFS distance, distinct, no evaluation task or its reverse",',
              ' "mazes": {']
     for m, (maze, pairs) in enumerate(mazes.items()):
         lines.append(f'  "{maze}": [')

@@ -133,6 +133,9 @@ def train_ant_expert(cfg: DictConfig, run_dir: str | Path, *, progress: bool = T
     ``<run>/ant_expert.pt`` (the actor) and ``<run>/results.json`` (quality beside a random policy)."""
     run_dir = Path(run_dir)
     steps, batch, fpb = int(cfg.env_steps), int(cfg.batch_size), int(cfg.frames_per_batch)
+    if int(cfg.buffer_size) < int(cfg.random_steps):
+        raise OGBenchInputError(f"buffer_size={cfg.buffer_size} < random_steps={cfg.random_steps}: the updates "
+                                f"would never start")
     if steps < 1 or batch < 1 or fpb < 1 or int(cfg.random_steps) < 0:
         raise OGBenchInputError(f"env_steps, batch_size, frames_per_batch must be >= 1 and random_steps >= 0 "
                                 f"(got {steps}, {batch}, {fpb}, {cfg.random_steps})")
@@ -161,6 +164,8 @@ def train_ant_expert(cfg: DictConfig, run_dir: str | Path, *, progress: bool = T
     if path.exists():
         checkpoint.load(path)
     start_step = state["step"]
+    if start_step >= steps:  # finished: evaluate and write the outputs again, train no further
+        return _finish(cfg, run_dir, actor, state, 0.0, {})
     collector = Collector(lambda: make_online_ant_env(seed=int(cfg.seed) + start_step), actor, frames_per_batch=fpb,
                           total_frames=max(fpb, steps - start_step), init_random_frames=max(0, int(cfg.random_steps) - start_step),
                           auto_register_policy_transforms=False)
@@ -192,7 +197,10 @@ def train_ant_expert(cfg: DictConfig, run_dir: str | Path, *, progress: bool = T
         bar.close()
         collector.shutdown()
     checkpoint.save(path)
-    seconds = time.perf_counter() - started
+    return _finish(cfg, run_dir, actor, state, time.perf_counter() - started, metrics)
+
+
+def _finish(cfg: DictConfig, run_dir: Path, actor, state: dict, seconds: float, metrics: dict) -> dict:
     model = run_dir / "ant_expert.pt"
     torch.save({"format": "torchrl_ebm.ant_expert/1", "hidden": list(cfg.hidden), "env_steps": state["step"],
                 "actor": actor.state_dict()}, model)

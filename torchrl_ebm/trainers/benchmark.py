@@ -187,12 +187,15 @@ def _entry(agent: str, precision: str) -> str:
     return agent if precision == "float32" else f"{agent}_{precision}"
 
 
-def reference_steps_per_second(ref: DictConfig, agent: str, size: str) -> dict:
+def reference_steps_per_second(ref: DictConfig, agent: str, size: str, threads: int | None = None) -> dict:
     """OGBench's own JAX ``agent`` timed now, on this machine, by ``ref.script`` (``update_throughput.py``
     of ``../shared/reference/jax_reference``) run with ``ref.python`` (an interpreter with jax, flax,
     optax, distrax, ml_collections) and ``PYTHONPATH=ref.impls`` (OGBench's ``impls/``), as a subprocess:
     ``{"agent", "size", "steps_per_s"}``, or ``{"error": ...}`` when it fails."""
     env = {**os.environ, "PYTHONPATH": str(ref.impls), "JAX_PLATFORMS": "cpu"}
+    if threads:  # the same thread budget as ours
+        env["XLA_FLAGS"] = (f"--xla_cpu_multi_thread_eigen={'true' if threads > 1 else 'false'} "
+                            f"intra_op_parallelism_threads={threads}")
     try:
         done = subprocess.run([str(ref.python), str(ref.script), agent, size], env=env, cwd=str(ref.impls),
                               capture_output=True, text=True, timeout=float(ref.get("timeout_s", 600)))
@@ -201,7 +204,12 @@ def reference_steps_per_second(ref: DictConfig, agent: str, size: str) -> dict:
     lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
     if done.returncode != 0 or not lines:
         return {"agent": agent, "size": size, "error": (done.stderr.strip().splitlines() or ["no output"])[-1]}
-    return json.loads(lines[-1])
+    try:
+        out = json.loads(lines[-1])
+        float(out["steps_per_s"])
+    except (ValueError, KeyError, TypeError) as err:
+        return {"agent": agent, "size": size, "error": f"unreadable output {lines[-1][:200]!r} ({err})"}
+    return out
 
 
 def _reference_ready(ref: DictConfig | None) -> str | None:
@@ -261,7 +269,8 @@ def run_benchmark(cfg: DictConfig, compose_run: Callable[[list[str]], DictConfig
                 if not_ready is None and size in ("cpu", "paper"):
                     key = f"{ref_agent}/{size}"
                     if key not in reference_cache:
-                        reference_cache[key] = reference_steps_per_second(ref_cfg, ref_agent, size)
+                        reference_cache[key] = reference_steps_per_second(ref_cfg, ref_agent, size,
+                                                                          threads=int(cfg.threads) if cfg.threads else None)
                     res["reference"]["runs"][key] = reference_cache[key]
             entry["decision"][name] = bench_decision(run, cfg)
             if size in cfg.seed_stack_sizes and get_agent(name).stackable:

@@ -14,6 +14,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.data import LazyMemmapStorage, TensorDictReplayBuffer
 from torchrl.envs import EnvCreator
+from torchrl.envs.utils import ExplorationType
 from tqdm.auto import tqdm
 
 from torchrl_ebm.agents import load_agent, OfflineData
@@ -28,27 +29,35 @@ __all__ = ["collect_episodes", "write_ogbench_file", "collect_checkpoint"]
 _KEYS = ("observation", "goal", "action", "task_id")
 
 
-def collect_episodes(policy, task, *, episodes: int, task_ids=(1, 2, 3, 4, 5), workers: int = 1,
-                     max_episode_steps: int | None = None, seed: int = 0, progress: bool = True) -> list[TensorDict]:
+def collect_episodes(policy, task, *, episodes: int, task_ids=(1,), workers: int = 1,
+                     max_episode_steps: int | None = None, seed: int = 0, deterministic: bool = True,
+                     progress: bool = True) -> list[TensorDict]:
     """``episodes`` complete episodes of ``policy`` on ``task``'s evaluation tasks, as torchrl collects them.
 
     Worker ``w`` (an env process of :class:`~torchrl.collectors.MultiSyncCollector` when ``workers > 1``,
     else the single env of a :class:`~torchrl.collectors.Collector`) runs task
     ``task_ids[w % len(task_ids)]``, seeded ``seed + w``; its env resets when an episode ends (at
-    the goal or the time limit). Batches are cut back into episodes with the collector's
-    ``("collector", "traj_ids")``; the first ``episodes`` to finish are returned, each a TED
+    the goal or the time limit); ``workers`` must be at least ``len(task_ids)`` (each task needs a
+    worker). Actions are the policy's deterministic ones (as in evaluation) unless
+    ``deterministic=False`` (torchrl's ``ExplorationType.RANDOM``: sampled). Batches are cut back into
+    episodes with the collector's ``("collector", "traj_ids")``; the first ``episodes`` to finish are
+    returned (with several workers, short episodes finish first: the kept set leans towards them), each a TED
     tensordict ``[T]`` (``observation``, ``goal``, ``action``, ``("next", ...)`` with
     ``success``, ``done``). Actions are clipped to [-1, 1], as the env applies them.
     """
     task = get_task(task)
     if episodes < 1 or workers < 1:
         raise OGBenchInputError(f"episodes and workers must be >= 1, got {episodes} and {workers}")
+    if workers < len(task_ids):
+        raise OGBenchInputError(f"task_ids={list(task_ids)} needs at least {len(task_ids)} workers (one env per task), "
+                                f"got workers={workers}")
     steps = task.eval_episode_length if max_episode_steps is None else int(max_episode_steps)
     makers = [EnvCreator(partial(make_ogbench_env, task, task_id=int(task_ids[w % len(task_ids)]), seed=seed + w,
                                  max_episode_steps=steps)) for w in range(workers)]
     # our policies need no transform from the env (auto_register_policy_transforms=False: nothing appended)
     common = {"frames_per_batch": workers * min(steps, 200), "total_frames": -1,
-              "auto_register_policy_transforms": False}
+              "auto_register_policy_transforms": False,
+              "exploration_type": ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM}
     collector = (Collector(makers[0], policy, **common) if workers == 1
                  else MultiSyncCollector(makers, policy, **common))
     done_episodes, running = [], {}
@@ -115,7 +124,7 @@ def collect_checkpoint(cfg: DictConfig, out_dir: str | Path, *, progress: bool =
     start = time.perf_counter()
     episodes = collect_episodes(policy, task, episodes=int(cfg.episodes), task_ids=list(cfg.task_ids),
                                 workers=int(cfg.workers), max_episode_steps=cfg.max_episode_steps, seed=int(cfg.seed),
-                                progress=progress)
+                                deterministic=bool(cfg.deterministic), progress=progress)
     seconds = time.perf_counter() - start
     out_dir = Path(out_dir)
     flat = torch.cat(episodes)

@@ -1,6 +1,7 @@
 """Evaluating a saved agent: the evaluate recipe's one call."""
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -46,6 +47,8 @@ def evaluate_checkpoint(cfg: DictConfig) -> dict:
     out = {"task": task.name, "agent": agent.name, "policy": policy_name, "checkpoint": str(cfg.checkpoint),
            "checkpoint_step": agent.step, **cells, **result, "config": OmegaConf.to_container(cfg, resolve=True)}
     suffix = "_validation" if pairs == "validation" else ""
+    if cfg.agent_overrides:  # one file per setting tried (the validation pairs are where settings are compared)
+        suffix += "_" + hashlib.sha256(" ".join(map(str, cfg.agent_overrides)).encode()).hexdigest()[:8]
     path = Path(cfg.output) if cfg.output else Path(cfg.checkpoint).with_name(f"eval_{policy_name}{suffix}.json")
     atomic_write_text(path, json.dumps(out, indent=2))
     out["output"] = str(path)

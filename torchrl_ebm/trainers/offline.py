@@ -175,6 +175,7 @@ class OfflineTrainer:
         else:
             self.task_settings = {}
         check_agent_config(self.agent_cfg, self.agent_cls.name)
+        self.agent_cls.goal_sampling(self.agent_cfg)  # goal probabilities / discounts checked here too
         self._check_requirements()
         self.device = resolve_device(cfg.device)
         self.precision = autocast(str(cfg.train.precision), self.device)  # refused before anything is written
@@ -319,7 +320,7 @@ class OfflineTrainer:
                         val.add(agent.validation_loss(batch))
             return val.pop()
 
-        history = []
+        history = run.values.setdefault("history", [])  # checkpointed: a resumed run keeps its evaluations
 
         def periodic(at_step: int):
             result = self._evaluate(agent, data, cfg.seed, progress=False)
@@ -388,10 +389,11 @@ class OfflineTrainer:
             run.values["step"] = at_step
             checkpoint.save(path)
 
-        histories = {s: [] for s in seeds}
+        histories = run.values.setdefault("histories", {s: [] for s in seeds})  # checkpointed: kept on resume
 
         def periodic(at_step: int):  # each seed's current parameters, evaluated as its own run would be
             for i, s in enumerate(seeds):
+                _RNG.load_state_dict(streams[i])  # its own stream (the evaluation forks it: left unchanged)
                 result = self._evaluate(stack.load_into(i, agents[i]), data, s, progress=False)
                 histories[s].append({"step": at_step, **result})
                 log_metrics(logger, {f"seed{s}/{k}": v for k, v in flat_evaluation(result).items()}, at_step)

@@ -101,10 +101,12 @@ def make_online_trainer(ebm_model: str | Path, *, task_id: int = 1, frames_per_b
                                                    max_episode_steps=max_episode_steps))
     collector = Collector(make_env, policy, frames_per_batch=frames_per_batch, total_frames=total_frames,
                           auto_register_policy_transforms=False)
+    if buffer_size < total_frames:  # a full buffer overwrites rows: trajectories would no longer be contiguous
+        raise OGBenchInputError(f"buffer_size={buffer_size} < total_frames={total_frames}: the goal relabelling "
+                                f"needs every collected trajectory kept whole")
+    # the energy model's own goals and k-step targets (the skill loss reads no goal)
     buffer = GoalConditionedReplayBuffer(storage=LazyTensorStorage(buffer_size), batch_size=batch_size,
-                                         **{**type(hilp).goal_sampling(hilp.config),
-                                            **{k: v for k, v in type(agent).goal_sampling(agent.config).items()
-                                               if k in ("target_offset", "cap_target_at_goal")}})
+                                         **type(agent).goal_sampling(agent.config))
     logger = CSVLogger(exp_name="online", log_dir=str(log_dir)) if log_dir is not None else None
     # HILP's order: the skill critic's target moves before Adam, towards the parameters the loss saw
     stepper = PreUpdateTargetStepper(optimizer, hilp.target_updaters[1])

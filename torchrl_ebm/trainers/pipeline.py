@@ -167,13 +167,18 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
             (evaluation if isinstance(value, dict) and "per_task" in value else extras)[key] = value
     # other agents' finished stages in this folder (a run of pipeline.py agent=<other>, same task and
     # seed): their methods join the summary, so one folder per task and seed holds every agent
-    others = {}
+    others, stale = {}, {}
     for path in sorted(run_dir.glob("*/results.json")):
         stage = path.parent.name
         if stage in chain:
             continue
         res = json.loads(path.read_text())
         if (res.get("task"), res.get("seed"), res.get("size")) != (task.name, cfg.seed, cfg.size.name):
+            continue
+        changed = [f for f, info in (res.get("requires") or {}).items()
+                   if not Path(info["path"]).exists() or file_digest(info["path"]) != info["sha256"]]
+        if changed:  # trained on a model file that has been replaced since: not this folder's result
+            stale[stage] = f"{', '.join(changed)} changed since it was trained"
             continue
         others[stage] = str(path.relative_to(run_dir))
         for key, value in res.get("final", {}).items():
@@ -182,7 +187,7 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     corr = extras.get("latent_maze_correlation")
     results = {
         "task": task.name, "seed": cfg.seed, "size": cfg.size.name, "agent": final, "stages": chain,
-        "other_stages": others, "evaluation": evaluation, **extras, "latent_maze_spearman": corr["spearman"] if corr else None,
+        "other_stages": others, "stale_stages": stale, "evaluation": evaluation, **extras, "latent_maze_spearman": corr["spearman"] if corr else None,
         "wall_seconds": walls, "figures": figures,
         "artifacts": {stage: str(model_file(stages[stage], stage)) for stage in chain},
         "config": {"pipeline": OmegaConf.to_container(cfg, resolve=True),

@@ -44,6 +44,8 @@ def launcher_threads() -> int | None:
     cores = os.cpu_count() or 1
     if launcher.get("cpus_per_task"):  # submitit
         return max(1, int(launcher.cpus_per_task))
+    if "submitit" in str(launcher.get("_target_", "")):  # submitit without cpus_per_task: jobs share the node
+        return 1
     n_jobs = launcher.get("n_jobs")  # joblib: -1 = every core
     if n_jobs is not None:
         n_jobs = cores if int(n_jobs) < 0 else int(n_jobs)
@@ -80,14 +82,16 @@ class SlowPrecisionWarning(UserWarning):
 
 @functools.cache
 def cpu_bfloat16_support() -> bool | None:
-    """Whether this CPU has bfloat16 matmul instructions (AMX-BF16 or AVX512-BF16, from
-    ``/proc/cpuinfo``'s flags); None where that cannot be read (not Linux)."""
+    """Whether this CPU has bfloat16 matmul instructions (AMX-BF16 or AVX512-BF16 in ``/proc/cpuinfo``'s
+    ``flags``, Arm's ``bf16`` in its ``Features``); None where that cannot be read."""
     try:
-        flags = {f for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("flags")
-                 for f in line.split(":", 1)[1].split()}
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
     except OSError:
         return None
-    return bool(flags & {"amx_bf16", "avx512_bf16"})
+    flags = {f for line in lines if line.startswith(("flags", "Features")) for f in line.split(":", 1)[1].split()}
+    if not flags:
+        return None
+    return bool(flags & {"amx_bf16", "avx512_bf16", "bf16"})  # x86 AMX / AVX512-BF16; Arm's bf16 feature
 
 
 def autocast(precision: str, device: torch.device, *, warn: bool = True) -> Callable[[], contextlib.AbstractContextManager]:
