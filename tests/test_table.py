@@ -76,3 +76,22 @@ def test_each_measured_column_states_the_budget_of_the_run_that_trained_it(tmp_p
     assert "- HILP: 30000 steps x batch 256, 50 episodes/task (cpu)" in md  # not the energy model's 10000
     assert "- EBM planner: 10000 steps x batch 256, 50 episodes/task (cpu)" in md
     assert "- HILP-Plan: 30000 steps" in md
+
+
+def test_the_cost_of_each_cell_is_the_measured_training_time(tmp_path):
+    def write(name, res):
+        p = tmp_path / name / "results.json"
+        p.parent.mkdir(parents=True)
+        final = {res["agent"]: {"overall": 0.5}} if "agent" in res else {}
+        p.write_text(json.dumps({"task": "pointmaze-medium-navigate", "size": "cpu", "final": final, **res}))
+
+    write("pipe", {"seed": 0, "wall_seconds": {"dataset": 40.0, "hilp": 999.0, "figures": 2.0}, "evaluation": {}})
+    write("pipe/hilp", {"seed": 0, "agent": "hilp", "train_seconds_this_run": 900.0})
+    for s in (0, 1):  # one seed stack of two seeds: 600 s in all
+        write(f"stack/seed{s}", {"seed": s, "agent": "gciql",
+                                 "trained_with": {"seed_stack": [0, 1], "train_seconds_all_seeds": 600.0}})
+    table([str(tmp_path / "**" / "results.json")], tmp_path / "out")
+    cost = (tmp_path / "out" / "cost.md").read_text()
+    assert "| pointmaze-medium-navigate | gciql | 2 | 300 | 600 |" in cost
+    assert "| pointmaze-medium-navigate | hilp | 1 | 900 | 900 |" in cost
+    assert "| pointmaze-medium-navigate | pipeline dataset | 1 | 40 | 40 |" in cost and "All runs: 1542 s" in cost

@@ -61,6 +61,45 @@ def budgets(paths: list[str], size: str | None = None, *, names: dict[str, str])
     return {m: sorted(v) for m, v in out.items()}
 
 
+def costs(paths: list[str], size: str | None = None) -> dict[tuple[str, str], list[float]]:
+    """``{(task, stage): [seconds per seed, ...]}``: the measured training time of every run (a seed
+    stack's time split evenly over its seeds; a pipeline's dataset generation and figures as stages of
+    their own), the cost of each table cell on the machine the runs ran on."""
+    out: dict[tuple[str, str], list[float]] = defaultdict(list)
+    stacks_seen = set()
+    for path in paths:
+        res = json.loads(Path(path).read_text())
+        if size is not None and res.get("size") != size:
+            continue
+        task = get_task(res["task"]).name
+        if "wall_seconds" in res:  # a pipeline summary: dataset and figures (its stages have their own files)
+            for stage in ("dataset", "figures"):
+                if stage in res["wall_seconds"]:
+                    out[(task, f"pipeline {stage}")].append(float(res["wall_seconds"][stage]))
+            continue
+        stack = (res.get("trained_with") or {}).get("seed_stack")
+        if stack:
+            key = (task, res.get("agent"), tuple(stack), res["trained_with"]["train_seconds_all_seeds"])
+            if key in stacks_seen:
+                continue
+            stacks_seen.add(key)
+            out[(task, res.get("agent"))] += [float(key[3]) / len(stack)] * len(stack)
+        elif "train_seconds_this_run" in res:
+            out[(task, res.get("agent"))].append(float(res["train_seconds_this_run"]))
+    return dict(out)
+
+
+def write_costs(out: Path, cost: dict) -> None:
+    """``cost.md``: seconds per seed of each stage per task, and each stage's share of the total."""
+    total = sum(sum(v) for v in cost.values())
+    lines = ["| task | stage | runs | mean seconds per seed | total seconds | share of all |", "|---|---|---|---|---|---|"]
+    for (task, stage), v in sorted(cost.items()):
+        lines.append(f"| {task} | {stage} | {len(v)} | {np.mean(v):.0f} | {sum(v):.0f} | {100 * sum(v) / max(total, 1e-9):.0f}% |")
+    lines += ["", f"All runs: {total:.0f} s ({total / 3600:.2f} h): each run's training time (evaluation "
+              "excluded), as measured on the machine it ran on; a seed stack's time is split over its seeds."]
+    atomic_write_text(out / "cost.md", "\n".join(lines))
+
+
 def summarise(table: dict, names: dict[str, str]) -> tuple[list[str], list[str], dict]:
     tasks = sorted({t for t, _ in table}, key=lambda n: (get_task(n).agent, get_task(n).dataset_type,
                                                            ("medium", "large", "giant").index(get_task(n).maze)))
@@ -150,6 +189,7 @@ def build_table(run_globs: list[str], out: str | Path, size: str | None = None, 
     out.mkdir(parents=True, exist_ok=True)
     tasks, methods, cells = summarise(collect(paths, size, names=names), names)
     write_table(out, tasks, methods, cells, published or {}, names, budgets(paths, size, names=names))
+    write_costs(out, costs(paths, size))
     save_figure(plot_maze_size(tasks, methods, cells, names), out / "success_vs_maze_size.png")
     save_figure(plot_categories(tasks, methods, cells, names), out / "success_per_category.png")
     return {"files": paths, "tasks": tasks, "methods": methods,
