@@ -27,7 +27,11 @@ class MazeLayout:
 
     Keyword Args:
         maze_unit: cell size (OGBench: 4.0).
-        offset: xy offset of cell (0, 0) (OGBench: 4.0 on both axes).
+        offset: x offset of cell (0, 0): its centre is at ``x = -offset`` (OGBench: 4.0).
+        offset_y: the same along y (default: ``offset``).
+        y_sign: ``+1`` if y grows with the row index ``i`` (OGBench), ``-1`` if it shrinks
+            (gymnasium-robotics, whose row 0 is the top of the maze): the centre of cell
+            ``(i, j)`` is ``(j u - offset, y_sign (i u - offset_y))``.
 
     Examples:
         >>> layout = maze_layout("medium")
@@ -37,20 +41,27 @@ class MazeLayout:
         10
     """
 
-    def __init__(self, maze_map: np.ndarray, *, maze_unit: float = 4.0, offset: float = 4.0):
+    def __init__(self, maze_map: np.ndarray, *, maze_unit: float = 4.0, offset: float = 4.0,
+                 offset_y: float | None = None, y_sign: int = 1):
         self.maze_map = np.asarray(maze_map, dtype=np.int64)
         self.maze_unit = float(maze_unit)
         self.offset = float(offset)
+        self.offset_y = self.offset if offset_y is None else float(offset_y)
+        if y_sign not in (1, -1):
+            raise ValueError(f"y_sign must be +1 or -1, got {y_sign}")
+        self.y_sign = int(y_sign)
         self.height, self.width = self.maze_map.shape
 
     # --- geometry -----------------------------------------------------------------
     def ij_to_xy(self, ij) -> tuple[float, float]:
         i, j = ij
-        return (j * self.maze_unit - self.offset, i * self.maze_unit - self.offset)
+        return (j * self.maze_unit - self.offset, self.y_sign * (i * self.maze_unit - self.offset_y))
 
     def xy_to_ij(self, xy) -> tuple[int, int]:
-        """Same arithmetic as OGBench's ``xy_to_ij`` (``int`` truncates towards zero)."""
-        i = int((xy[1] + self.offset + 0.5 * self.maze_unit) / self.maze_unit)
+        """Same arithmetic as OGBench's ``xy_to_ij`` (``int`` truncates towards zero); with
+        ``y_sign = -1`` the row is read from ``-y``."""
+        y = xy[1] if self.y_sign == 1 else -xy[1]
+        i = int((y + self.offset_y + 0.5 * self.maze_unit) / self.maze_unit)
         j = int((xy[0] + self.offset + 0.5 * self.maze_unit) / self.maze_unit)
         return i, j
 
@@ -58,7 +69,7 @@ class MazeLayout:
         """Vectorised :meth:`xy_to_ij`: ``[..., 2]`` xy -> ``[..., 2]`` int (i, j)."""
         xy = np.asarray(xy, dtype=np.float64)
         j = np.trunc((xy[..., 0] + self.offset + 0.5 * self.maze_unit) / self.maze_unit)
-        i = np.trunc((xy[..., 1] + self.offset + 0.5 * self.maze_unit) / self.maze_unit)
+        i = np.trunc((self.y_sign * xy[..., 1] + self.offset_y + 0.5 * self.maze_unit) / self.maze_unit)
         return np.stack([i, j], -1).astype(np.int64)
 
     @cached_property
@@ -138,7 +149,7 @@ class MazeLayout:
         ij = self.subgoal_table
         xy = np.empty(ij.shape, dtype=np.float64)
         xy[..., 0] = ij[..., 1] * self.maze_unit - self.offset
-        xy[..., 1] = ij[..., 0] * self.maze_unit - self.offset
+        xy[..., 1] = self.y_sign * (ij[..., 0] * self.maze_unit - self.offset_y)
         return xy
 
     def oracle_subgoal(self, xy, goal_xy) -> tuple[float, float]:
@@ -182,6 +193,6 @@ def maze_layout(maze: str) -> MazeLayout:
     env = gymnasium.make(f"pointmaze-{maze}-v0")
     try:
         base = env.unwrapped
-        return MazeLayout(base.maze_map, maze_unit=base._maze_unit, offset=base._offset_x)
+        return MazeLayout(base.maze_map, maze_unit=base._maze_unit, offset=base._offset_x, offset_y=base._offset_y)
     finally:
         env.close()

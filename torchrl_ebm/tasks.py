@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from torchrl_ebm.errors import OGBenchInputError
 
-__all__ = ["OGBenchTask", "get_task", "list_tasks", "AGENTS", "MAZES", "DATASET_TYPES"]
+__all__ = ["OGBenchTask", "GymRoboticsTask", "get_task", "list_tasks", "AGENTS", "MAZES", "DATASET_TYPES"]
 
 AGENTS = ("point", "ant")
 MAZES = ("medium", "large", "giant")
@@ -103,6 +103,100 @@ class OGBenchTask:
             return (self.agent, self.maze) in _OFFICIAL_EXPLORE
         return True
 
+    @property
+    def source(self) -> str:
+        """Where the evaluation env comes from: ``"ogbench"`` or ``"gymnasium-robotics"``."""
+        return "ogbench"
+
+    @property
+    def settings_name(self) -> str:
+        """The OGBench task whose per-task settings apply (itself; for a gymnasium-robotics maze the
+        OGBench task with the same map and dataset type)."""
+        return f"{self.agent}maze-{self.maze}-{self.dataset_type}"
+
+    def make_gym_env(self, **kwargs):
+        """``gymnasium.make`` of the evaluation env (``kwargs``: e.g. ``max_episode_steps``,
+        ``terminate_at_goal``); ``env.unwrapped`` has OGBench's ``MazeEnv`` interface."""
+        import gymnasium
+
+        import ogbench  # noqa: F401  (registers the locomaze envs)
+
+        return gymnasium.make(self.env_id, **kwargs)
+
+    def layout(self):
+        """The :class:`~torchrl_ebm.maze.MazeLayout` of the task's maze."""
+        from torchrl_ebm.maze import maze_layout
+
+        return maze_layout(self.maze)
+
+
+@dataclass(frozen=True)
+class GymRoboticsTask(OGBenchTask):
+    """A gymnasium-robotics maze (``PointMaze_Medium-v3``, ``AntMaze_Large-v5``, ...) as a task.
+
+    Its evaluation env is :class:`~torchrl_ebm.envs.gymnasium_robotics.GymRoboticsMazeEnv` (OGBench's
+    five evaluation tasks of the same maze map, gymnasium-robotics' physics, success radius and time
+    limit); its dataset is collected by our generator with OGBench's ``navigate`` procedure
+    (``<env_name>-navigate.npz``). ``maze`` is the OGBench maze with the same map, so per-task
+    settings and validation pairs carry over. Numbers on these tasks are not OGBench numbers.
+    """
+
+    env_name: str = ""
+
+    @property
+    def name(self) -> str:
+        return self.env_name
+
+    @property
+    def dataset_id(self) -> str:
+        return f"{self.env_name}-{self.dataset_type}"
+
+    @property
+    def env_id(self) -> str:
+        from torchrl_ebm.envs.gymnasium_robotics import registered_id
+
+        return registered_id(self.env_name)
+
+    @property
+    def observation_dim(self) -> int:
+        return 4 if self.agent == "point" else 29  # concat(qpos, qvel)
+
+    @property
+    def goal_tolerance(self) -> float:
+        return 0.45
+
+    @property
+    def eval_episode_length(self) -> int:
+        """gymnasium-robotics' own time limit (600 / 800 steps for the medium / large point mazes)."""
+        import gymnasium
+
+        from torchrl_ebm.envs.gymnasium_robotics import register_gym_robotics_mazes
+
+        register_gym_robotics_mazes(self.env_name)
+        return int(gymnasium.spec(self.env_name).max_episode_steps)
+
+    @property
+    def official(self) -> bool:
+        return False
+
+    @property
+    def source(self) -> str:
+        return "gymnasium-robotics"
+
+    def make_gym_env(self, **kwargs):
+        import gymnasium
+
+        from torchrl_ebm.envs.gymnasium_robotics import register_gym_robotics_mazes
+
+        return gymnasium.make(register_gym_robotics_mazes(self.env_name), **kwargs)
+
+    def layout(self):
+        env = self.make_gym_env()
+        try:
+            return env.unwrapped.layout()
+        finally:
+            env.close()
+
 
 def list_tasks(agent: str | None = None, official_only: bool = False) -> list[str]:
     """All task names we know, optionally restricted to one agent / official datasets."""
@@ -120,15 +214,23 @@ def list_tasks(agent: str | None = None, official_only: bool = False) -> list[st
 
 
 def get_task(name: str | OGBenchTask) -> OGBenchTask:
-    """Parse a task name (``pointmaze-medium-navigate``, with or without ``-v0``).
+    """Parse a task name (``pointmaze-medium-navigate``, with or without ``-v0``), or a
+    gymnasium-robotics maze id (``PointMaze_Medium-v3``: a :class:`GymRoboticsTask`).
 
     Raises:
-        OGBenchInputError: if the name is not a known OGBench navigation task.
+        OGBenchInputError: if the name is not a known OGBench navigation task or supported
+            gymnasium-robotics maze.
     """
     if isinstance(name, OGBenchTask):
         return name
     if not isinstance(name, str):
         raise OGBenchInputError(f"task name must be a string, got {type(name).__name__}: {name!r}")
+    from torchrl_ebm.envs.gymnasium_robotics import parse_gym_robotics_name
+
+    gym_robotics = parse_gym_robotics_name(name)
+    if gym_robotics is not None:
+        agent, maze, _ = gym_robotics
+        return GymRoboticsTask(agent, maze, "navigate", env_name=name.strip())
     parts = name.strip().split("-")
     if parts and parts[-1] == "v0":
         parts = parts[:-1]
@@ -138,5 +240,6 @@ def get_task(name: str | OGBenchTask) -> OGBenchTask:
             return OGBenchTask(agent, maze, dataset_type)
     raise OGBenchInputError(
         f"unknown task {name!r}: expected '<agent>maze-<maze>-<type>' with agent in {AGENTS}, "
-        f"maze in {MAZES}, type in {DATASET_TYPES} (e.g. 'pointmaze-medium-navigate')"
+        f"maze in {MAZES}, type in {DATASET_TYPES} (e.g. 'pointmaze-medium-navigate'), or a gymnasium-robotics "
+        f"maze id ('PointMaze_Medium-v3', 'AntMaze_Large-v5', ...)"
     )

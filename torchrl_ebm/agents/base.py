@@ -175,7 +175,7 @@ class Agent(nn.Module, metaclass=abc.ABCMeta):
         """
         from torchrl_ebm.agents.registry import task_setting_rules
 
-        name = get_task(task).name
+        name = get_task(task).settings_name
         out: dict[str, Any] = {}
         for rule in task_setting_rules():
             if not any(fnmatch.fnmatchcase(name, pattern) for pattern in rule["tasks"]):

@@ -141,7 +141,7 @@ def make_ogbench_env(
     steps = task.eval_episode_length if max_episode_steps is None else int(max_episode_steps)
     if steps < 1:
         raise OGBenchInputError(f"max_episode_steps must be >= 1, got {steps}")
-    gym_env = gymnasium.make(task.env_id, max_episode_steps=steps)
+    gym_env = task.make_gym_env(max_episode_steps=steps)
     gym_env = TaskResetWrapper(gym_env, task_id=task_id, init_ij=init_ij, goal_ij=goal_ij)
     with set_gym_backend("gymnasium"):
         base = GymWrapper(gym_env, device=device)

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import gymnasium
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -67,7 +66,7 @@ class OGBenchVectorEnv(EnvBase):
         n = len(task_ids)
         super().__init__(batch_size=torch.Size([n]), device=device)
         self.task, self.task_ids, self.max_episode_steps = task, task_ids, steps
-        self._envs = [TaskResetWrapper(gymnasium.make(task.env_id), task_id=k) for k in task_ids]
+        self._envs = [TaskResetWrapper(task.make_gym_env(), task_id=k) for k in task_ids]
         self._raw = [e.unwrapped for e in self._envs]
         obs_dim = task.observation_dim
         act_dim = int(self._raw[0].action_space.shape[0])

@@ -7,7 +7,6 @@ from scipy.stats import spearmanr
 
 from torchrl_ebm.devices import module_device
 
-from torchrl_ebm.maze import maze_layout
 from torchrl_ebm.modules.hilbert import HilbertEncoder
 from torchrl_ebm.tasks import OGBenchTask, get_task
 
@@ -16,10 +15,8 @@ __all__ = ["latent_maze_distance_correlation", "task_start_xys"]
 
 def task_start_xys(task: OGBenchTask | str) -> list[tuple[float, float]]:
     """Centres of the start cells of the task's 5 evaluation tasks."""
-    import gymnasium
-
     task = get_task(task)
-    env = gymnasium.make(task.env_id)
+    env = task.make_gym_env()
     try:
         base = env.unwrapped
         return [tuple(map(float, base.ij_to_xy(info["init_ij"]))) for info in base.task_infos]
@@ -50,7 +47,7 @@ def latent_maze_distance_correlation(
         ``{"spearman": mean over s0, "per_reference": [...], "num_states": N}``.
     """
     task = get_task(task)
-    layout = maze_layout(task.maze)
+    layout = task.layout()
     refs = reference_xys if reference_xys is not None else task_start_xys(task)
     xy = observations[:, :2].cpu().numpy()
     z = encoder.encode(observations.to(module_device(encoder)))

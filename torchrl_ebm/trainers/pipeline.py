@@ -15,7 +15,6 @@ from torchrl_ebm.data import OGBenchExperienceReplay
 from torchrl_ebm.data.generation import dataset_paths, generate_dataset
 from torchrl_ebm.envs import make_ogbench_env
 from torchrl_ebm.errors import OGBenchInputError
-from torchrl_ebm.maze import maze_layout
 from torchrl_ebm.tasks import get_task
 from torchrl_ebm.trainers.offline import model_file, train
 
@@ -67,7 +66,7 @@ def _figures(cfg: DictConfig, run_dir: Path, stages: dict[str, Path]) -> dict[st
     from torchrl_ebm.viz import plot_learning_curves, save_figure
 
     task = get_task(cfg.task)
-    layout = maze_layout(task.maze)
+    layout = task.layout()
     ds = OGBenchExperienceReplay(task.name, data_dir=cfg.data_dir, root=cfg.cache_dir)
     gen = torch.Generator().manual_seed(cfg.seed)
     obs = ds[torch.randperm(len(ds), generator=gen)[: int(cfg.figures.states)]]["observation"]
@@ -92,8 +91,14 @@ def write_report(run_dir: Path, results: dict) -> None:
     methods = list(ev)
     tasks = list(ev[methods[0]]["per_task"])
     lines = [f"# {results['task']} (seed {results['seed']}, size {results['size']})", "",
-             "Success rate (OGBench protocol: 5 tasks, deterministic actions, success at the final step).", "",
-             "| method | " + " | ".join(tasks) + " | overall |", "|---" * (len(tasks) + 2) + "|"]
+             "Success rate (OGBench protocol: 5 tasks, deterministic actions, success at the final step).", ""]
+    task = get_task(results["task"])
+    if task.source != "ogbench":
+        lines += [f"**Not OGBench numbers**: {task.name} is a {task.source} maze (its physics, success radius "
+                  f"{task.goal_tolerance} and time limit {task.eval_episode_length}) with OGBench's five evaluation "
+                  f"tasks of the {task.maze} maze and a dataset our generator collected with OGBench's "
+                  f"{task.dataset_type} procedure.", ""]
+    lines += ["| method | " + " | ".join(tasks) + " | overall |", "|---" * (len(tasks) + 2) + "|"]
     for m in methods:
         row = [f"{100 * ev[m]['per_task'][t]:.0f}" for t in tasks]
         lines.append(f"| {names.get(m, m)} | " + " | ".join(row) + f" | **{100 * ev[m]['overall']:.1f}** |")

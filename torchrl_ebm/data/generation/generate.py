@@ -23,7 +23,6 @@ from torchrl_ebm.data.generation.collect import EpisodeArrays, collect_episode
 from torchrl_ebm.data.generation.policies import DirectionPolicy, make_direction_policy
 from torchrl_ebm.data.generation.simulator import LocomazeSimulator
 from torchrl_ebm.errors import OGBenchInputError
-from torchrl_ebm.maze import maze_layout
 from torchrl_ebm.tasks import OGBenchTask, get_task
 
 __all__ = ["GenerationConfig", "generate_dataset", "default_data_dir", "dataset_paths"]
@@ -80,8 +79,8 @@ def _init_worker(cfg: GenerationConfig, expert: DirectionPolicy | None) -> None:
     _WORKER["cfg"] = cfg
     _WORKER["task"] = task
     _WORKER["sim"] = LocomazeSimulator(task)
-    _WORKER["layout"] = maze_layout(task.maze)
-    _WORKER["policy"] = make_direction_policy(task.agent, expert)
+    _WORKER["layout"] = task.layout()
+    _WORKER["policy"] = make_direction_policy(task, expert)
 
 
 def _collect_chunk(episode_indices: list[int]) -> list[tuple[int, EpisodeArrays]]:
@@ -151,7 +150,7 @@ def generate_dataset(
     """
     cfg = GenerationConfig(str(get_task(task).name), seed, num_episodes, episode_length, noise).resolved()
     task = get_task(cfg.task)
-    make_direction_policy(task.agent, expert)  # fail fast, before any worker starts
+    make_direction_policy(task, expert)  # fail fast, before any worker starts
     train_path, val_path = dataset_paths(task, data_dir)
     if train_path.exists() and val_path.exists() and not overwrite:
         return train_path, val_path
@@ -200,6 +199,7 @@ def generate_dataset(
         "generator": "torchrl_ebm.data.generation",
         "dataset_id": task.dataset_id,
         "official_ogbench_dataset": task.official,
+        "env_source": task.source,
         **asdict(cfg),
         "val_episodes": n_val,
         "train_transitions": n_train * cfg.episode_length,
