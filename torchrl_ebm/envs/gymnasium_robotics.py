@@ -62,8 +62,13 @@ def registered_id(name: str) -> str:
 
 
 def _import_gym_robotics():
+    import contextlib
+    import io
+
     try:
-        import gymnasium_robotics
+        # its import prints a notice about the Adroit hand envs (not used here) to stderr
+        with contextlib.redirect_stderr(io.StringIO()):
+            import gymnasium_robotics
     except ImportError as e:  # pragma: no cover - it is a dependency
         raise OGBenchInputError("gymnasium-robotics tasks need the gymnasium-robotics package "
                                 "(pip install gymnasium-robotics)") from e
