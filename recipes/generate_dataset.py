@@ -26,6 +26,7 @@ def main(cfg: DictConfig) -> None:
         episode_length=cfg.episode_length,
         noise=cfg.noise,
         workers=cfg.workers,
+        expert=cfg.expert,
         overwrite=cfg.overwrite,
     )
     meta_path = train_path.with_suffix(".json")

@@ -31,6 +31,7 @@ def test_sac_trains_resumes_and_saves_an_expert_the_generator_loads(compose_cfg,
     more = train_ant_expert(compose_cfg("ant_expert", [*[o for o in cfg_overrides(cfg)], "env_steps=300"]), tmp_path,
                             progress=False)
     assert more["env_steps"] == 300 and more["updates"] == 201  # resumed: 100 more steps and updates
+    assert more["train_seconds_total"] > res["train_seconds_total"] > 0  # wall time summed over invocations
     again = train_ant_expert(compose_cfg("ant_expert", [*[o for o in cfg_overrides(cfg)], "env_steps=300"]), tmp_path,
                              progress=False)
     assert again["env_steps"] == 300 and again["updates"] == 201  # finished: not trained further

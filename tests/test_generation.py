@@ -5,10 +5,12 @@ import gymnasium
 import numpy as np
 import ogbench
 import pytest
+import torch
 
 from torchrl_ebm import get_task, OGBenchInputError
 from torchrl_ebm.data.generation import collect_episode, generate_dataset, LocomazeSimulator, PointDirectionPolicy
 from torchrl_ebm.data.generation.collect import _episode_rng, EXPLORE_DIRECTION_PERIOD, STITCH_GOAL_HOPS
+from torchrl_ebm.data.ogbench_file import read_ogbench_file
 from torchrl_ebm.maze import maze_layout
 
 
@@ -164,10 +166,42 @@ def test_existing_files_are_kept_unless_overwrite(tmp_path):
     assert train.read_bytes() != first
 
 
-def test_antmaze_needs_an_expert_and_writes_nothing(tmp_path):
+def test_antmaze_needs_an_expert_and_writes_nothing(tmp_path, monkeypatch):
+    import torchrl_ebm.experts.ant as ant
+
+    monkeypatch.setattr(ant, "DEFAULT_ANT_EXPERT", tmp_path / "none.pt")  # as an installation without one
     with pytest.raises(OGBenchInputError, match="expert"):
         generate_dataset("antmaze-medium-navigate", tmp_path, num_episodes=1, episode_length=5, progress=False)
+    with pytest.raises(OGBenchInputError, match="no such file"):
+        generate_dataset("antmaze-medium-navigate", tmp_path, num_episodes=1, episode_length=5, progress=False,
+                         expert=tmp_path / "missing.pt")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_antmaze_generation_with_an_expert_file(tmp_path):
+    from torchrl_ebm.experts import load_ant_expert, make_sac_actor, save_ant_expert
+
+    torch.manual_seed(0)
+    path = save_ant_expert(make_sac_actor(num_cells=(16, 16)), tmp_path / "ant_expert.pt", hidden=(16, 16), env_steps=0)
+    train, _ = generate_dataset("antmaze-medium-stitch", tmp_path / "data", num_episodes=2, episode_length=20,
+                                workers=2, expert=path, progress=False)
+    arrays = read_ogbench_file(train, get_task("antmaze-medium-stitch"))
+    assert arrays["observations"].shape == (2 * 21, 29) and arrays["actions"].shape == (2 * 21, 8)
+    assert arrays["qpos"].shape == (42, 15) and arrays["qvel"].shape == (42, 14)
+    assert np.abs(arrays["actions"]).max() <= 1.0
+    np.testing.assert_allclose(arrays["observations"], np.concatenate([arrays["qpos"], arrays["qvel"]], -1), atol=1e-6)
+    # without noise the actions are the expert's own: the same file gives the same data, other weights other data
+    kw = dict(num_episodes=1, episode_length=10, workers=1, noise=0.0, progress=False)
+    a = read_ogbench_file(generate_dataset("antmaze-medium-stitch", tmp_path / "a", expert=path, **kw)[0])
+    b = read_ogbench_file(generate_dataset("antmaze-medium-stitch", tmp_path / "b", expert=path, **kw)[0])
+    torch.manual_seed(1)
+    other = save_ant_expert(make_sac_actor(num_cells=(16, 16)), tmp_path / "other.pt", hidden=(16, 16), env_steps=0)
+    c = read_ogbench_file(generate_dataset("antmaze-medium-stitch", tmp_path / "c", expert=other, **kw)[0])
+    np.testing.assert_array_equal(a["actions"], b["actions"])
+    assert not np.allclose(a["actions"], c["actions"])
+    np.testing.assert_array_equal(a["observations"][0], c["observations"][0])  # same start: only the policy differs
+    first = next(p for p in load_ant_expert(path).parameters() if p.ndim == 2)
+    assert first.shape[-1] == 29  # the expert reads the 27-D ant state without xy + the 2-D direction
 
 
 @pytest.mark.parametrize("kwargs, match", [({"num_episodes": 0}, "num_episodes"), ({"episode_length": -1}, "episode_length"),

@@ -7,6 +7,7 @@ num_episodes: null      # null: the task's OGBench value (e.g. 1000 for medium-n
 episode_length: null    # null: the task's OGBench value (transitions per episode)
 noise: null             # null: the task's OGBench action noise
 workers: null           # null: all CPU cores (at most 8)
+expert: null            # antmaze: an ant_expert.pt (recipes/train_ant_expert.py); null: the one shipped in torchrl_ebm/experts
 overwrite: false
 
 hydra:

@@ -34,6 +34,8 @@ overrides:
   crl: []
   hiql: []
   qrl: []
+generate:                 # a missing dataset is generated here with the task's OGBench settings
+  expert: null            # antmaze: an ant_expert.pt (null: the one shipped in torchrl_ebm/experts)
 figures:
   states: 8000            # dataset states drawn in the landscape / distance maps
   plan_waypoints: 80

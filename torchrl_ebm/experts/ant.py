@@ -44,8 +44,10 @@ from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.modules.mlp import make_mlp, variance_scaling_uniform_
 
 __all__ = ["make_online_ant_env", "make_sac_actor", "make_sac_qvalue", "train_ant_expert", "direction_displacement",
-           "load_ant_expert", "AntDirectionPolicy"]
+           "load_ant_expert", "save_ant_expert", "AntDirectionPolicy", "DEFAULT_ANT_EXPERT", "resolve_expert"]
 
+# The expert we trained (recipes/train_ant_expert.py, its results.json beside it), shipped with the package
+DEFAULT_ANT_EXPERT = Path(__file__).with_name("ant_expert.pt")
 OBS_DIM, ACT_DIM = 29, 8  # 27-D ant state (no xy) + the 2-D direction; 8 joint torques
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
@@ -147,7 +149,7 @@ def train_ant_expert(cfg: DictConfig, run_dir: str | Path, *, progress: bool = T
     updater = SoftUpdate(loss, tau=float(cfg.tau))
     optimizer = torch.optim.Adam(loss.parameters(), lr=float(cfg.lr))
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(int(cfg.buffer_size)), batch_size=batch)
-    state = {"step": 0, "updates": 0}
+    state = {"step": 0, "updates": 0, "seconds": 0.0}  # seconds: training wall time over every invocation
 
     class _Run:
         def state_dict(self):
@@ -163,7 +165,7 @@ def train_ant_expert(cfg: DictConfig, run_dir: str | Path, *, progress: bool = T
     path = run_dir / "checkpoints" / "last"
     if path.exists():
         checkpoint.load(path)
-    start_step = state["step"]
+    start_step, seconds_before = state["step"], float(state.get("seconds", 0.0))
     if start_step >= steps:  # finished: evaluate and write the outputs again, train no further
         return _finish(cfg, run_dir, actor, state, 0.0, {})
     collector = Collector(lambda: make_online_ant_env(seed=int(cfg.seed) + start_step), actor, frames_per_batch=fpb,
@@ -190,23 +192,34 @@ def train_ant_expert(cfg: DictConfig, run_dir: str | Path, *, progress: bool = T
                 metrics = {k: float(out[k].detach()) for k in ("loss_qvalue", "loss_actor", "alpha", "entropy")}
                 bar.set_postfix(q=f"{metrics['loss_qvalue']:.3f}", alpha=f"{metrics['alpha']:.3f}")
             if state["step"] // int(cfg.checkpoint_interval) > (state["step"] - data.numel()) // int(cfg.checkpoint_interval):
+                state["seconds"] = seconds_before + time.perf_counter() - started
                 checkpoint.save(path)
             if state["step"] >= steps:
                 break
     finally:
         bar.close()
         collector.shutdown()
+    state["seconds"] = seconds_before + time.perf_counter() - started
     checkpoint.save(path)
     return _finish(cfg, run_dir, actor, state, time.perf_counter() - started, metrics)
 
 
+def save_ant_expert(actor: ProbabilisticActor, path: str | Path, *, hidden, env_steps: int) -> Path:
+    """Writes ``actor`` (of :func:`make_sac_actor` with ``hidden``) where :func:`load_ant_expert` reads it."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save({"format": "torchrl_ebm.ant_expert/1", "hidden": list(hidden), "env_steps": int(env_steps),
+                "actor": actor.state_dict()}, tmp)
+    tmp.replace(path)
+    return path
+
+
 def _finish(cfg: DictConfig, run_dir: Path, actor, state: dict, seconds: float, metrics: dict) -> dict:
-    model = run_dir / "ant_expert.pt"
-    torch.save({"format": "torchrl_ebm.ant_expert/1", "hidden": list(cfg.hidden), "env_steps": state["step"],
-                "actor": actor.state_dict()}, model)
+    model = save_ant_expert(actor, run_dir / "ant_expert.pt", hidden=cfg.hidden, env_steps=state["step"])
     quality = direction_displacement(actor.eval(), episodes=int(cfg.eval_episodes), steps=int(cfg.eval_steps))
     random = direction_displacement(None, episodes=int(cfg.eval_episodes), steps=int(cfg.eval_steps))
     results = {"env_steps": state["step"], "updates": state["updates"], "seconds_this_invocation": seconds,
+               "train_seconds_total": float(state.get("seconds", 0.0)),
                "expert": quality, "random": random, "last_metrics": metrics, "model": str(model),
                "config": OmegaConf.to_container(cfg, resolve=True)}
     atomic_write_text(run_dir / "results.json", json.dumps(results, indent=2))
@@ -241,3 +254,20 @@ class AntDirectionPolicy(DirectionPolicy):
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
             td = self._actor(TensorDict(observation=torch.from_numpy(ob)[None], batch_size=[1]))
         return td["action"][0].numpy().astype(np.float64)
+
+
+def resolve_expert(task, expert=None) -> DirectionPolicy | None:
+    """The generator's expert for ``task``: ``expert`` itself (a :class:`DirectionPolicy`), an
+    :class:`AntDirectionPolicy` on a path, or for OGBench's antmaze the shipped :data:`DEFAULT_ANT_EXPERT`
+    when it exists; ``None`` otherwise (the point needs none)."""
+    if isinstance(expert, DirectionPolicy):
+        return expert
+    if expert is not None:
+        path = Path(expert).expanduser()
+        if not path.is_file():
+            raise OGBenchInputError(f"expert={expert}: no such file (an ant_expert.pt of recipes/train_ant_expert.py)")
+        load_ant_expert(path)  # a clear error now, not in a worker
+        return AntDirectionPolicy(path)
+    if task.agent == "ant" and task.source == "ogbench" and DEFAULT_ANT_EXPERT.is_file():
+        return AntDirectionPolicy(DEFAULT_ANT_EXPERT)
+    return None

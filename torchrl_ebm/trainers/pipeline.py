@@ -138,7 +138,7 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     if not all(p.exists() for p in dataset_paths(task, cfg.data_dir)):
         gen = cfg.get("generate") or {}
         generate_dataset(task, cfg.data_dir, seed=cfg.data_seed, num_episodes=gen.get("num_episodes"),
-                         episode_length=gen.get("episode_length"), progress=progress)
+                         episode_length=gen.get("episode_length"), expert=gen.get("expert"), progress=progress)
     walls["dataset"] = time.perf_counter() - start
 
     stages, stage_cfgs, stage_results = {}, {}, {}

@@ -75,6 +75,10 @@ _WORKER: dict = {}
 
 
 def _init_worker(cfg: GenerationConfig, expert: DirectionPolicy | None) -> None:
+    if expert is not None:  # a network queried at batch 1: one thread per worker process
+        import torch
+
+        torch.set_num_threads(1)
     task = get_task(cfg.task)
     _WORKER["cfg"] = cfg
     _WORKER["task"] = task
@@ -125,7 +129,7 @@ def generate_dataset(
     episode_length: int | None = None,
     noise: float | None = None,
     workers: int | None = None,
-    expert: DirectionPolicy | None = None,
+    expert: DirectionPolicy | str | Path | None = None,
     overwrite: bool = False,
     progress: bool = True,
 ) -> tuple[Path, Path]:
@@ -141,7 +145,8 @@ def generate_dataset(
         episode_length: overrides the task's OGBench value.
         noise: overrides the task's OGBench value.
         workers: collection processes (default: all CPU cores, at most 8; one for small datasets).
-        expert: the direction-following policy (required for antmaze).
+        expert: the direction-following policy, or the path of an ``ant_expert.pt``
+            (antmaze; default: the expert shipped with the package, :data:`~torchrl_ebm.experts.DEFAULT_ANT_EXPERT`).
         overwrite: regenerate even if both files exist.
         progress: show a tqdm bar.
 
@@ -150,6 +155,10 @@ def generate_dataset(
     """
     cfg = GenerationConfig(str(get_task(task).name), seed, num_episodes, episode_length, noise).resolved()
     task = get_task(cfg.task)
+    if task.agent != "point" or expert is not None:
+        from torchrl_ebm.experts.ant import resolve_expert
+
+        expert = resolve_expert(task, expert)
     make_direction_policy(task, expert)  # fail fast, before any worker starts
     train_path, val_path = dataset_paths(task, data_dir)
     if train_path.exists() and val_path.exists() and not overwrite:

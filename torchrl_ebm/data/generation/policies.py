@@ -66,5 +66,7 @@ def make_direction_policy(agent, expert: DirectionPolicy | None = None) -> Direc
         return PointMassDirectionPolicy() if source == "gymnasium-robotics" else PointDirectionPolicy()
     raise OGBenchInputError(
         f"collecting {agent}maze data needs a direction-following expert policy "
-        f"(a DirectionPolicy mapping (observation, direction) -> action); none was given"
+        f"(a DirectionPolicy mapping (observation, direction) -> action, or expert=<path of an ant_expert.pt>); "
+        f"none was given" + (" and no expert ships with this installation (train one with "
+                             "recipes/train_ant_expert.py)" if agent == "ant" else "")
     )
