@@ -148,3 +148,21 @@ def test_unavailable_device_is_a_clear_error():
     if not torch.cuda.is_available():
         with pytest.raises(OGBenchInputError, match="CUDA is not available"):
             resolve_device("cuda")
+
+
+def test_antmaze_pipeline_runs_end_to_end_with_an_expert_file(tmp_path, compose_cfg, compose_train):
+    """The ant's 29-D observation through dataset generation (the expert given as a file), HILP, the energy
+    model, evaluation and figures; a random-weight expert: the plumbing, not the numbers."""
+    from torchrl_ebm.experts import make_sac_actor, save_ant_expert
+
+    torch.manual_seed(0)
+    expert = save_ant_expert(make_sac_actor(num_cells=(16, 16)), tmp_path / "ant.pt", hidden=(16, 16), env_steps=0)
+    cfg = compose_cfg("pipeline_smoke", ["task=antmaze-medium-navigate", f"data_dir={tmp_path / 'data'}",
+                                         f"cache_dir={tmp_path / 'cache'}", f"+generate.expert={expert}"])
+    results = run_pipeline(cfg, tmp_path / "run", compose_stage=compose_train, progress=False)
+    assert results["task"] == "antmaze-medium-navigate" and set(results["evaluation"]) == {"hilp", "hilp_plan", "ebm"}
+    hilp = torch.load(tmp_path / "run" / "hilp" / "hilp_model.pt", weights_only=False)
+    assert hilp["state_dict"]["encoder.ensemble.params.0.weight"].shape[-1] == 29
+    meta = json.loads((tmp_path / "data" / "antmaze-medium-navigate-v0.json").read_text())
+    assert meta["num_episodes"] == 10 and meta["episode_length"] == 100
+    assert (tmp_path / "run" / "figures" / "latent_plan.png").is_file()
