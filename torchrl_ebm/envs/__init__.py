@@ -6,6 +6,8 @@ from torchrl_ebm.envs.ogbench_env import (
     OGBenchInfoReader,
     TaskResetWrapper,
 )
+from torchrl_ebm.envs.gymnasium_robotics import GymRoboticsMazeEnv
 from torchrl_ebm.envs.vector_env import OGBenchVectorEnv
 
-__all__ = ["OGBenchVectorEnv", "make_ogbench_env", "make_task_batch_env", "OGBenchInfoReader", "TaskResetWrapper", "NUM_EVAL_TASKS"]
+__all__ = ["OGBenchVectorEnv", "make_ogbench_env", "make_task_batch_env", "OGBenchInfoReader", "TaskResetWrapper",
+           "NUM_EVAL_TASKS", "GymRoboticsMazeEnv"]
