@@ -7,7 +7,7 @@ Both sweeps run ``recipes/train.py -m seed=0,1`` with the same overrides, withou
 ``OMP_NUM_THREADS``, so each recipe picks its own threads as a user's would get them: the basic
 launcher runs the jobs in turn with torch's default threads (all cores), the joblib launcher runs
 ``n_jobs=2`` at once with ``cores / 2`` threads each (``runtime.launcher_threads``). A speed
-measurement: run it alone on the machine. Writes ``<out>/results.json`` (both wall times, each job's
+measurement: run it alone on the machine. Writes ``<out>/sweep_wall_time.json`` (both wall times, each job's
 training seconds and success, the machine) and prints it.
 """
 from __future__ import annotations
@@ -79,7 +79,7 @@ def main(argv: list[str]) -> None:
                "joblib": _sweep(opts, ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"], scratch / "joblib")}
     results["speedup"] = round(results["sequential"]["wall_seconds"] / results["joblib"]["wall_seconds"], 3)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "results.json").write_text(json.dumps(results, indent=2))
+    (out / "sweep_wall_time.json").write_text(json.dumps(results, indent=2))
     print(json.dumps(results, indent=2))
 
 

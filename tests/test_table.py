@@ -37,6 +37,16 @@ def test_table_mean_std_and_figures(tmp_path):
         assert (tmp_path / "out" / png).read_bytes()[:4] == b"\x89PNG"
 
 
+def test_gym_robotics_rows_stay_out_of_the_ogbench_average(tmp_path):
+    _result(tmp_path / "a" / "results.json", "pointmaze-medium-navigate", 0, 0.6, 0.4)
+    _result(tmp_path / "b" / "results.json", "PointMaze_Medium-v3", 0, 1.0, 1.0)
+    table([str(tmp_path / "**" / "results.json")], tmp_path / "out")
+    md = (tmp_path / "out" / "table.md").read_text().splitlines()
+    rows = [line.split(" | ")[0] for line in md if line.startswith("| ")]
+    assert rows[1:] == ["| pointmaze-medium-navigate", "| average", "| PointMaze_Medium-v3 (gymnasium-robotics, not OGBench)"]
+    assert any(line.startswith("| average | 40.0 | 60.0 |") for line in md)  # OGBench's task alone
+
+
 def test_table_refuses_mixed_sizes_and_filters_by_size(tmp_path):
     import pytest
 

@@ -115,6 +115,9 @@ def write_table(out: Path, tasks, methods, cells, published: dict, names: dict[s
                 budget: dict[str, list[str]] | None = None) -> None:
     pub_methods = sorted({m for t in tasks for m in published.get(t, {})})
     header = ["dataset"] + [f"{names[m]} (ours)" for m in methods] + [f"{m} (published)" for m in pub_methods]
+    # tasks outside OGBench (gymnasium-robotics mazes) get rows below the average, which is OGBench's alone
+    others = [t for t in tasks if get_task(t).source != "ogbench"]
+    tasks = [t for t in tasks if t not in others]
     rows = []
     for t in tasks:
         row = [t]
@@ -130,6 +133,10 @@ def write_table(out: Path, tasks, methods, cells, published: dict, names: dict[s
         if any((t, m) in cells for t in tasks) else "–" for m in methods
     ] + [f"{np.mean([published[t][m][0] for t in tasks if m in published.get(t, {})]):.1f}" for m in pub_methods]
     rows.append(avg)
+    for t in others:
+        rows.append([f"{t} ({get_task(t).source}, not OGBench)"] + [
+            f"{cells[(t, m)][0]:.1f} ± {cells[(t, m)][1]:.1f} ({cells[(t, m)][2]})" if (t, m) in cells else "–"
+            for m in methods] + ["–"] * len(pub_methods))
     md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + ["| " + " | ".join(r) + " |" for r in rows]
     md += ["", "Success rate (%), mean ± std over seeds (number of seeds), measured with this project's code; "
            "published columns: OGBench paper, 8 seeds, 1M steps x batch 1024."]
@@ -190,7 +197,8 @@ def build_table(run_globs: list[str], out: str | Path, size: str | None = None, 
     tasks, methods, cells = summarise(collect(paths, size, names=names), names)
     write_table(out, tasks, methods, cells, published or {}, names, budgets(paths, size, names=names))
     write_costs(out, costs(paths, size))
-    save_figure(plot_maze_size(tasks, methods, cells, names), out / "success_vs_maze_size.png")
-    save_figure(plot_categories(tasks, methods, cells, names), out / "success_per_category.png")
+    ogbench_tasks = [t for t in tasks if get_task(t).source == "ogbench"]  # the plots are OGBench's figures
+    save_figure(plot_maze_size(ogbench_tasks, methods, cells, names), out / "success_vs_maze_size.png")
+    save_figure(plot_categories(ogbench_tasks, methods, cells, names), out / "success_per_category.png")
     return {"files": paths, "tasks": tasks, "methods": methods,
             "cells": {f"{t}/{m}": c for (t, m), c in cells.items()}}
