@@ -120,6 +120,13 @@ def test_navigate_episode_reaches_goals():
     # the trajectory spans several cells of the maze
     cells = {maze_layout("medium").xy_to_ij(xy) for xy in ep.observations}
     assert len(cells) >= 8
+    assert 5 <= ep.goals_reached <= 30  # ~11 per episode on average (the generator's metadata)
+    # a stitch goal lies 4 cells away (~80 steps): most 200-step episodes reach it (the oracle can stick at
+    # a corner), and an episode counts it once
+    stitch = [collect_episode(LocomazeSimulator(task), maze_layout("medium"), PointDirectionPolicy(),
+                              dataset_type="stitch", episode_length=200, noise=0.5, goal_tolerance=1.0, seed=0,
+                              episode_index=i).goals_reached for i in range(10)]
+    assert set(stitch) <= {0, 1} and sum(stitch) >= 8
 
 
 def test_generated_files_load_with_ogbench(small_navigate):

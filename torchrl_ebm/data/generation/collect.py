@@ -30,13 +30,15 @@ EXPLORE_DIRECTION_PERIOD = 10
 
 @dataclass
 class EpisodeArrays:
-    """One episode in OGBench's row layout (``episode_length + 1`` rows)."""
+    """One episode in OGBench's row layout (``episode_length + 1`` rows), and how many of its
+    commanded goals (navigate: every new vertex goal; stitch: its one goal) the agent reached."""
 
     observations: np.ndarray
     actions: np.ndarray
     terminals: np.ndarray
     qpos: np.ndarray
     qvel: np.ndarray
+    goals_reached: int = 0
 
 
 def _episode_rng(seed: int, episode_index: int) -> np.random.Generator:
@@ -96,6 +98,7 @@ def collect_episode(
     sim_qpos, sim_qvel = data.qpos, data.qvel
     vertex_cells = layout.vertex_cells
     tol_sq = goal_tolerance * goal_tolerance
+    reached, at_goal = 0, False
 
     for t in range(n_rows):
         x, y = float(sim_qpos[0]), float(sim_qpos[1])
@@ -117,10 +120,14 @@ def collect_episode(
 
         sim.step(action)
         dx, dy = float(sim_qpos[0]) - goal_x, float(sim_qpos[1]) - goal_y
-        if navigate and dx * dx + dy * dy <= tol_sq:
-            goal_x, goal_y = _noisy_xy(layout, vertex_cells[rng.integers(len(vertex_cells))], rng)
-            sim.base.set_goal(goal_xy=np.array((goal_x, goal_y)))
+        if dx * dx + dy * dy <= tol_sq:
+            if navigate:
+                reached += 1
+                goal_x, goal_y = _noisy_xy(layout, vertex_cells[rng.integers(len(vertex_cells))], rng)
+                sim.base.set_goal(goal_xy=np.array((goal_x, goal_y)))
+            elif not at_goal and not explore:
+                reached, at_goal = 1, True
 
     terminals = np.zeros(n_rows, dtype=bool)
     terminals[-1] = True
-    return EpisodeArrays(observations, actions, terminals, qpos, qvel)
+    return EpisodeArrays(observations, actions, terminals, qpos, qvel, goals_reached=reached)

@@ -174,6 +174,7 @@ def generate_dataset(
     chunks = [list(range(s, min(s + chunk, n_total))) for s in range(0, n_total, chunk)]
 
     out: dict[str, np.ndarray] | None = None
+    reached = np.zeros(n_total, dtype=np.int64)
     start = time.perf_counter()
     bar = tqdm(total=n_total, desc=f"generate {task.dataset_id}", unit="ep", disable=not progress)
 
@@ -184,6 +185,7 @@ def generate_dataset(
                 out = {k: np.empty((n_total * rows, *getattr(ep, k).shape[1:]), getattr(ep, k).dtype) for k in _FIELDS}
             for k in _FIELDS:
                 out[k][i * rows : (i + 1) * rows] = getattr(ep, k)
+            reached[i] = ep.goals_reached
         bar.update(len(results))
 
     try:
@@ -215,6 +217,10 @@ def generate_dataset(
         "collect_seconds": round(collect_seconds, 2),
         "total_seconds": round(time.perf_counter() - start, 2),
         "workers": workers,
+        # navigate: commanded goals reached per episode (each reached goal is replaced by a new one);
+        # stitch: the fraction of episodes that reach their goal; explore: no goal
+        "goals_reached_per_episode": None if task.dataset_type == "explore" else
+        round(float(reached[:n_train].mean()), 3),
     }
     meta_path = train_path.with_suffix(".json")
     tmp = meta_path.with_name(meta_path.name + ".tmp")
