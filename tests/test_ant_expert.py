@@ -48,3 +48,30 @@ def test_sac_trains_resumes_and_saves_an_expert_the_generator_loads(compose_cfg,
 def cfg_overrides(cfg):
     return [f"{k}={v}" if not isinstance(v, list) else f"{k}=[{','.join(map(str, v))}]"
             for k, v in cfg.items() if k not in ("env_steps", "hydra")]
+
+
+def test_the_shipped_expert_walks_the_ant_along_commanded_directions():
+    """The committed expert (``torchrl_ebm/experts/ant_expert.pt``, trained by recipes/train_ant_expert.py):
+    on held-out directions it moves the ant along them, far beyond a random policy, as its training
+    measured; in the maze, with the generator's noise, it follows the BFS oracle towards a stitch goal."""
+    import json
+
+    from torchrl_ebm import get_task
+    from torchrl_ebm.data.generation import LocomazeSimulator, collect_episode
+    from torchrl_ebm.experts import DEFAULT_ANT_EXPERT
+
+    record = json.loads(DEFAULT_ANT_EXPERT.with_suffix(".json").read_text())
+    assert record["env_steps"] == 400_000
+    actor = load_ant_expert(DEFAULT_ANT_EXPERT)
+    expert = direction_displacement(actor, episodes=3, steps=100, seed=20_000)
+    random = direction_displacement(None, episodes=3, steps=100, seed=20_000)
+    assert expert["displacement_per_step"] > 0.5 * record["expert"]["displacement_per_step"]
+    assert expert["displacement_per_step"] > 10 * abs(random["displacement_per_step"]) and expert["falls"] == 0
+
+    task = get_task("antmaze-medium-stitch")
+    policy = AntDirectionPolicy(DEFAULT_ANT_EXPERT)
+    layout = task.layout()
+    reached = [collect_episode(LocomazeSimulator(task), layout, policy, dataset_type="stitch", episode_length=200,
+                               noise=task.action_noise, goal_tolerance=task.goal_tolerance, seed=0,
+                               episode_index=i).goals_reached for i in range(10)]
+    assert sum(reached) >= 5  # a goal 4 cells (16 m) away within 200 steps (16 of 20 episodes when trained)
