@@ -46,8 +46,9 @@ from torchrl_ebm.modules.mlp import make_mlp, variance_scaling_uniform_
 __all__ = ["make_online_ant_env", "make_sac_actor", "make_sac_qvalue", "train_ant_expert", "direction_displacement",
            "load_ant_expert", "save_ant_expert", "AntDirectionPolicy", "DEFAULT_ANT_EXPERT", "resolve_expert"]
 
-# The expert we trained (recipes/train_ant_expert.py, its results.json beside it), shipped with the package
 DEFAULT_ANT_EXPERT = Path(__file__).with_name("ant_expert.pt")
+"""The expert we trained with :func:`train_ant_expert` (400k env steps), shipped with the package; its
+record (quality, training time, config) is ``ant_expert.json`` beside it."""
 OBS_DIM, ACT_DIM = 29, 8  # 27-D ant state (no xy) + the 2-D direction; 8 joint torques
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
