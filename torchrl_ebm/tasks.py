@@ -8,6 +8,7 @@ collection settings (``data_gen_scripts/commands.sh``) and environment constants
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 from torchrl_ebm.errors import OGBenchInputError
 
@@ -191,11 +192,18 @@ class GymRoboticsTask(OGBenchTask):
         return gymnasium.make(register_gym_robotics_mazes(self.env_name), **kwargs)
 
     def layout(self):
-        env = self.make_gym_env()
-        try:
-            return env.unwrapped.layout()
-        finally:
-            env.close()
+        return _gym_robotics_layout(self.env_name)
+
+
+@lru_cache(maxsize=None)
+def _gym_robotics_layout(env_name: str):
+    """One :class:`~torchrl_ebm.maze.MazeLayout` per gymnasium-robotics maze (as ``maze_layout`` per OGBench
+    maze): building the env and the BFS tables once, not at every call."""
+    env = get_task(env_name).make_gym_env()
+    try:
+        return env.unwrapped.layout()
+    finally:
+        env.close()
 
 
 def list_tasks(agent: str | None = None, official_only: bool = False) -> list[str]:
