@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from torchrl_ebm.errors import OGBenchInputError
-from torchrl_ebm.trainers.pipeline import agent_chain, run_pipeline
+from torchrl_ebm.trainers.pipeline import agent_chain, run_pipeline, task_stage_defaults
 
 REFERENCE = Path(__file__).parent / "data" / "pipeline_smoke_reference.json"
 
@@ -166,3 +166,20 @@ def test_antmaze_pipeline_runs_end_to_end_with_an_expert_file(tmp_path, compose_
     meta = json.loads((tmp_path / "data" / "antmaze-medium-navigate-v0.json").read_text())
     assert meta["num_episodes"] == 10 and meta["episode_length"] == 100
     assert (tmp_path / "run" / "figures" / "latent_plan.png").is_file()
+
+
+def test_task_defaults_apply_per_task_family_and_size(compose_cfg):
+    """The pipeline's per-task budget: antmaze's HILP trains size.steps at the cpu size, pointmaze's
+    the pipeline default; the run's own overrides still win; a malformed entry is refused by name."""
+    ant = compose_cfg("pipeline", ["task=antmaze-medium-navigate"])
+    assert task_stage_defaults(ant, "hilp") == ["train.steps=50000"] and task_stage_defaults(ant, "ebm") == []
+    assert task_stage_defaults(compose_cfg("pipeline", []), "hilp") == []
+    assert task_stage_defaults(compose_cfg("pipeline", ["task=antmaze-medium-navigate", "size=paper"]), "hilp") == []
+    cfg = compose_cfg("pipeline", ["task=pointmaze-giant-stitch"])
+    cfg.task_defaults = [{"tasks": ["pointmaze-giant-*"], "stages": {"hilp": ["train.steps=1", "agent.x=1"]}},
+                         {"tasks": ["*-stitch"], "stages": {"hilp": ["train.steps=2"]}},
+                         {"tasks": ["antmaze-*"], "stages": {"hilp": ["train.steps=3"]}}]
+    assert task_stage_defaults(cfg, "hilp") == ["train.steps=1", "agent.x=1", "train.steps=2"]  # later wins in hydra
+    cfg.task_defaults = [{"task": ["*"]}]
+    with pytest.raises(OGBenchInputError, match=r"task_defaults\[0\]"):
+        task_stage_defaults(cfg, "hilp")

@@ -24,6 +24,13 @@ data_seed: 0              # seed of a generated dataset (a property of the task,
 # (HILP trains size.pipeline_hilp_steps, cpu: 30k, to fit the 45-minute budget), then yours, which win:
 stage_defaults:             # (HILP-Plan, HILP's midpoint planner, is evaluated beside HILP)
   hilp: ["train.steps=${size.pipeline_hilp_steps}", "agent.eval.planning=true"]
+# The budget per task family (after stage_defaults, before overrides; every matching entry applies,
+# a later one wins): {tasks: [fnmatch patterns], sizes: [size names] (omit: every size), stages: {...}}.
+task_defaults:
+  - tasks: ["antmaze-*"]   # the ant's 29-D state and slower skills: HILP trains the cpu size's full 50k steps
+    sizes: [cpu]
+    stages:
+      hilp: ["train.steps=${size.steps}"]
 overrides:
   hilp: []                # e.g. "train.steps=50000"
   ebm: []                 # e.g. "agent.target_offset=5"

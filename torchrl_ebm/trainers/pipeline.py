@@ -1,6 +1,7 @@
 """The main job: from a task name to a run folder with every stage's agent, results.json, report.md and figures."""
 from __future__ import annotations
 
+import fnmatch
 import json
 import time
 from collections.abc import Callable
@@ -18,7 +19,7 @@ from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.tasks import get_task
 from torchrl_ebm.trainers.offline import model_file, train
 
-__all__ = ["run_pipeline", "agent_chain", "write_report"]
+__all__ = ["run_pipeline", "agent_chain", "write_report", "task_stage_defaults"]
 
 
 def agent_chain(name: str) -> list[str]:
@@ -46,6 +47,27 @@ def _common(cfg: DictConfig) -> list[str]:
         out.append(f"data.data_dir={cfg.data_dir}")
     if cfg.cache_dir:
         out.append(f"data.cache_dir={cfg.cache_dir}")
+    return out
+
+
+def task_stage_defaults(cfg: DictConfig, stage: str) -> list[str]:
+    """The ``train.yaml`` overrides of ``cfg.task_defaults`` for ``stage`` on this run's task and size.
+
+    ``task_defaults`` is a list of ``{tasks: [fnmatch patterns], sizes: [size names] (optional: all),
+    stages: {<stage>: [overrides]}}`` entries (``recipes/config/pipeline.yaml``: the CPU budget per
+    maze family); every matching entry applies, in order, so a later entry wins.
+    """
+    out = []
+    for i, entry in enumerate(cfg.get("task_defaults") or []):
+        unknown = set(entry) - {"tasks", "sizes", "stages"}
+        if unknown or "tasks" not in entry:
+            raise OGBenchInputError(f"task_defaults[{i}] must have 'tasks' (and optionally 'sizes', 'stages'), "
+                                    f"got keys {sorted(entry)}")
+        if not any(fnmatch.fnmatchcase(cfg.task, pattern) for pattern in entry.tasks):
+            continue
+        if entry.get("sizes") is not None and cfg.size.name not in entry.sizes:
+            continue
+        out += [str(o) for o in (entry.get("stages") or {}).get(stage, [])]
     return out
 
 
@@ -147,7 +169,8 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
         requires = [f"agent.{field}={model_file(stages[needed], needed)}"
                     for field, needed in get_agent(stage).requires.items()]
         overrides = (_common(cfg) + [f"agent={stage}", "eval.interval=0"] + requires
-                     + list((cfg.get("stage_defaults") or {}).get(stage, [])) + list((cfg.overrides or {}).get(stage, [])))
+                     + list((cfg.get("stage_defaults") or {}).get(stage, [])) + task_stage_defaults(cfg, stage)
+                     + list((cfg.overrides or {}).get(stage, [])))
         stage_cfg = compose_stage(overrides)
         if not model_file(stage_dir, stage).exists() or not (stage_dir / "results.json").exists():
             for later in chain[i + 1:]:
