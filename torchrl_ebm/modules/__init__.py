@@ -1,5 +1,6 @@
 """Networks as (TensorDict) modules: MLP blocks, ensembles, the Hilbert encoder, HILP's skill networks."""
 from torchrl_ebm.modules.bilinear import BilinearCritic
+from torchrl_ebm.modules.direct import DirectTensorDictModule
 from torchrl_ebm.modules.energy import composed_energy, composed_energy_and_grad, composed_value_and_grad, TransitionEnergy
 from torchrl_ebm.modules.ensemble import StackedEnsemble
 from torchrl_ebm.modules.goal_actor import make_goal_actor
@@ -11,6 +12,7 @@ from torchrl_ebm.modules.refine import refine, RefinementError, RefinementResult
 from torchrl_ebm.modules.skill import EnsembleValue, make_skill_actor, make_skill_critic, make_skill_value, SkillCritic
 
 __all__ = [
+    "DirectTensorDictModule",
     "iqe_distance",
     "LatentDynamicsCritic",
     "QuasimetricValue",

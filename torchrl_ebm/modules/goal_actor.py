@@ -5,13 +5,14 @@ import math
 from collections.abc import Sequence
 
 import torch
-from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict.nn import TensorDictSequential
 from tensordict.nn.distributions import AddStateIndependentNormalScale
 from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.data import Bounded
 from torchrl.modules import IndependentNormal, ProbabilisticActor
 
+from torchrl_ebm.modules.direct import DirectTensorDictModule
 from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp, variance_scaling_uniform_
 
 __all__ = ["make_goal_actor"]
@@ -61,9 +62,9 @@ def make_goal_actor(
     scale = _UnitScale() if const_std else AddStateIndependentNormalScale(
         action_dim, scale_mapping="exp", scale_lb=math.exp(LOG_STD_MIN))
     module = TensorDictSequential(
-        TensorDictModule(ConcatInputs(nn.Sequential(trunk, head)), in_keys=[observation_key, goal_key],
-                         out_keys=["loc_raw"]),
-        TensorDictModule(scale, in_keys=["loc_raw"], out_keys=["loc", "scale"]),
+        DirectTensorDictModule(ConcatInputs(nn.Sequential(trunk, head)), in_keys=[observation_key, goal_key],
+                               out_keys=["loc_raw"]),
+        DirectTensorDictModule(scale, in_keys=["loc_raw"], out_keys=["loc", "scale"]),
     )
     return ProbabilisticActor(module, in_keys=["loc", "scale"], out_keys=[action_key],
                               spec=Bounded(-1.0, 1.0, shape=(action_dim,)), distribution_class=IndependentNormal,

@@ -5,7 +5,7 @@ import math
 from collections.abc import Sequence
 
 from tensordict import TensorDict, TensorDictBase
-from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from tensordict.nn.distributions import AddStateIndependentNormalScale
 from tensordict.utils import NestedKey
 from torch import nn
@@ -13,6 +13,7 @@ from torchrl.data import Bounded
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
 from torchrl_ebm.modules.ensemble import StackedEnsemble
+from torchrl_ebm.modules.direct import DirectTensorDictModule
 from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp, variance_scaling_uniform_
 
 __all__ = ["make_skill_actor", "make_skill_critic", "make_skill_value", "SkillCritic", "EnsembleValue"]
@@ -56,8 +57,8 @@ def make_skill_actor(
     nn.init.zeros_(head.bias)
     loc_net = ConcatInputs(nn.Sequential(trunk, head))
     module = TensorDictSequential(
-        TensorDictModule(loc_net, in_keys=[observation_key, skill_key], out_keys=["loc_raw"]),
-        TensorDictModule(
+        DirectTensorDictModule(loc_net, in_keys=[observation_key, skill_key], out_keys=["loc_raw"]),
+        DirectTensorDictModule(
             AddStateIndependentNormalScale(action_dim, scale_mapping="exp", scale_lb=math.exp(LOG_STD_MIN)),
             in_keys=["loc_raw"],
             out_keys=["loc", "scale"],

@@ -2,11 +2,12 @@
 from __future__ import annotations
 
 import torch  # noqa: F401
-from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from tensordict.utils import NestedKey
 from torch import nn
 from torch.nn.utils import parametrize
 
+from torchrl_ebm.modules.direct import DirectTensorDictModule
 from torchrl_ebm.modules.energy import composed_energy, composed_value_and_grad
 from torchrl_ebm.modules.hilbert import HilbertEncoder
 from torchrl_ebm.modules.refine import refine
@@ -59,7 +60,7 @@ class LatentPlanner(nn.Module):
         return z_t, x, unit_direction(z_t, x)
 
 
-class EnergyPlanner(TensorDictModule):
+class EnergyPlanner(DirectTensorDictModule):
     """The planner as a TensorDictModule: reads ``observation``, ``goal``; writes ``latent``,
     ``subgoal_latent`` and ``skill`` (unit direction, ``[*B, d]``). Replan every step.
 

@@ -2,10 +2,11 @@
 from __future__ import annotations
 
 import torch
-from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from tensordict.utils import NestedKey
 from torch import nn
 
+from torchrl_ebm.modules.direct import DirectTensorDictModule
 from torchrl_ebm.modules.hilbert import HilbertEncoder
 
 __all__ = ["GoalDirectedSkill", "MidpointPlanner", "make_hilp_policy", "unit_direction"]
@@ -76,7 +77,7 @@ def make_hilp_policy(
     (through ``actor``) ``action``. Recompute every step (``env.rollout(policy=...)``); use
     ``set_exploration_type(ExplorationType.DETERMINISTIC)`` for HILP's temperature-0 actions.
     """
-    skill = TensorDictModule(
+    skill = DirectTensorDictModule(
         GoalDirectedSkill(encoder, planner),
         in_keys=[observation_key, goal_key],
         out_keys=["latent", "subgoal_latent", skill_key],
