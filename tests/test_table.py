@@ -1,4 +1,5 @@
 """The results table: mean ± std over seeds per task and method, the published columns, the figures."""
+import glob
 import json
 import subprocess
 import sys
@@ -8,6 +9,7 @@ import yaml
 
 from torchrl_ebm.agents import method_names
 from torchrl_ebm.viz import build_table
+from torchrl_ebm.viz.table import costs, full_table_cost
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 PUBLISHED = yaml.safe_load((RECIPES / "config" / "published_ogbench.yaml").read_text())
@@ -105,3 +107,8 @@ def test_the_cost_of_each_cell_is_the_measured_training_time(tmp_path):
     assert "| pointmaze-medium-navigate | gciql | 2 | 300 | 600 |" in cost
     assert "| pointmaze-medium-navigate | hilp | 1 | 900 | 900 |" in cost
     assert "| pointmaze-medium-navigate | pipeline dataset | 1 | 40 | 40 |" in cost and "All runs: 1542 s" in cost
+    # the whole table (6 pointmaze + 8 antmaze tasks x 3 seeds) at these costs; antmaze borrows pointmaze's
+    assert "| gciql | 300 (2) | 300 (2) from pointmaze | 3.5 | 25% |" in cost  # 300 s x 14 tasks x 3 seeds = 3.5 h, of 14.2 h
+    assert "| pipeline dataset | 40 (1) | 40 (1) from pointmaze | 0.2 | 1% |" in cost  # once per task: 560 s
+    est = full_table_cost(costs(sorted(glob.glob(str(tmp_path / "**" / "results.json"), recursive=True))))
+    assert est["hilp"]["seconds"] == 900 * 14 * 3 and est["pipeline figures"]["seconds"] == 2 * 14 * 3

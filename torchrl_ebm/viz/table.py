@@ -97,7 +97,57 @@ def write_costs(out: Path, cost: dict) -> None:
         lines.append(f"| {task} | {stage} | {len(v)} | {np.mean(v):.0f} | {sum(v):.0f} | {100 * sum(v) / max(total, 1e-9):.0f}% |")
     lines += ["", f"All runs: {total:.0f} s ({total / 3600:.2f} h): each run's training time (evaluation "
               "excluded), as measured on the machine it ran on; a seed stack's time is split over its seeds."]
+    lines += ["", *full_table_cost_lines(cost)]
     atomic_write_text(out / "cost.md", "\n".join(lines))
+
+
+# The results table's OGBench navigation tasks per maze family (medium/large/giant x navigate/stitch,
+# plus antmaze's medium/large explore).
+TABLE_TASKS_PER_FAMILY = {"pointmaze": 6, "antmaze": 8}
+
+
+def full_table_cost(cost: dict, seeds: int = 3) -> dict[str, dict]:
+    """The cost of the whole table from the measured one: per stage, the mean seconds per seed of
+    each maze family's measured runs (a family with none measured borrows the other's, and says so)
+    times the family's table tasks and ``seeds`` (dataset generation once per task, not per seed).
+
+    Returns ``{stage: {"seconds": total, "basis": {family: (mean, n_runs, measured_on)}}}``; an
+    estimate: evaluation time is not in it and maze size is assumed not to change training time.
+    """
+    per: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for (task, stage), v in cost.items():
+        family = task.split("-")[0]
+        if family in TABLE_TASKS_PER_FAMILY:
+            per[(family, stage)] += v
+    out = {}
+    for stage in sorted({s for _, s in per}):
+        total, basis = 0.0, {}
+        for family, n_tasks in TABLE_TASKS_PER_FAMILY.items():
+            source = family if per.get((family, stage)) else next(f for f in TABLE_TASKS_PER_FAMILY if per.get((f, stage)))
+            v = per[(source, stage)]
+            total += float(np.mean(v)) * n_tasks * (1 if stage == "pipeline dataset" else seeds)
+            basis[family] = (float(np.mean(v)), len(v), source)
+        out[stage] = {"seconds": total, "basis": basis}
+    return out
+
+
+def full_table_cost_lines(cost: dict, seeds: int = 3) -> list[str]:
+    est = full_table_cost(cost, seeds)
+    if not est:
+        return []
+    families = list(TABLE_TASKS_PER_FAMILY)
+    lines = [f"## The full table at these costs ({' + '.join(f'{n} {f}' for f, n in TABLE_TASKS_PER_FAMILY.items())} "
+             f"tasks x {seeds} seeds)", "",
+             "| stage | " + " | ".join(f"{f}: s per seed (runs)" for f in families) + " | table total (h) | share |",
+             "|---" * (len(families) + 3) + "|"]
+    grand = sum(e["seconds"] for e in est.values())
+    for stage, e in est.items():
+        cells = [f"{m:.0f} ({n})" + ("" if src == f else f" from {src}") for f, (m, n, src) in e["basis"].items()]
+        lines.append(f"| {stage} | " + " | ".join(cells) + f" | {e['seconds'] / 3600:.1f} | {100 * e['seconds'] / grand:.0f}% |")
+    lines += ["", f"Estimated total: {grand / 3600:.1f} h of training on the machines these runs ran on (dataset "
+              "generation once per task; evaluation excluded; a family with no run of a stage borrows the other's "
+              "mean, as marked; maze size assumed not to change training time)."]
+    return lines
 
 
 def summarise(table: dict, names: dict[str, str]) -> tuple[list[str], list[str], dict]:
