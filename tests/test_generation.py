@@ -216,3 +216,38 @@ def test_antmaze_generation_with_an_expert_file(tmp_path):
 def test_bad_generation_config(tmp_path, kwargs, match):
     with pytest.raises(OGBenchInputError, match=match):
         generate_dataset("pointmaze-medium-navigate", tmp_path, progress=False, **kwargs)
+
+
+def test_large_datasets_are_collected_on_disk_with_the_same_files(tmp_path):
+    """Above spill_above_bytes the arrays are disk-backed (the 5M-transition explore datasets): the
+    files are byte-for-byte the in-memory ones, and the temporary arrays are gone afterwards."""
+    kw = dict(num_episodes=3, episode_length=30, workers=1, progress=False, seed=4)
+    mem = generate_dataset("pointmaze-medium-explore", tmp_path / "mem", **kw)
+    disk = generate_dataset("pointmaze-medium-explore", tmp_path / "disk", spill_above_bytes=0, **kw)
+    for a, b in zip(mem, disk):
+        with np.load(a) as x, np.load(b) as y:
+            assert x.files == y.files
+            for k in x.files:
+                np.testing.assert_array_equal(x[k], y[k])
+    assert json.loads(disk[0].with_suffix(".json").read_text())["disk_backed_arrays"] is True
+    assert json.loads(mem[0].with_suffix(".json").read_text())["disk_backed_arrays"] is False
+    assert sorted(p.name for p in (tmp_path / "disk").iterdir()) == sorted(p.name for p in (tmp_path / "mem").iterdir())
+
+
+def test_an_interrupted_disk_backed_collection_leaves_nothing(tmp_path, monkeypatch):
+    import torchrl_ebm.data.generation.generate as gen
+
+    calls = []
+
+    def failing(indices):
+        calls.append(indices)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return original(indices)
+
+    original = gen._collect_chunk
+    monkeypatch.setattr(gen, "_collect_chunk", failing)
+    with pytest.raises(KeyboardInterrupt):
+        generate_dataset("pointmaze-medium-explore", tmp_path, num_episodes=40, episode_length=10, workers=1,
+                         progress=False, spill_above_bytes=0)
+    assert list(tmp_path.iterdir()) == []

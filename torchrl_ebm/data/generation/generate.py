@@ -5,13 +5,16 @@ Writes ``<out_dir>/<dataset_id>.npz`` (``num_episodes`` episodes) and ``<dataset
 ``qpos``, ``qvel`` float32; ``terminals`` bool; ``np.savez_compressed``), so the files load with
 ``ogbench.load_dataset`` unchanged. A ``<dataset_id>.json`` sidecar records how they were made.
 Files are written to temporary names and renamed, so an interrupted run leaves nothing that
-looks complete.
+looks complete. Datasets larger than ``spill_above_bytes`` (the 5M-transition explore datasets: ~1.5 GB
+of arrays) are collected into disk-backed arrays (``np.memmap``, in a temporary folder beside the
+output) and compressed from there in 16 MiB pieces, so memory stays bounded whatever the size.
 """
 from __future__ import annotations
 
 import json
 import multiprocessing as mp
 import os
+import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -132,6 +135,7 @@ def generate_dataset(
     expert: DirectionPolicy | str | Path | None = None,
     overwrite: bool = False,
     progress: bool = True,
+    spill_above_bytes: int = 2**30,
 ) -> tuple[Path, Path]:
     """Collect a dataset with OGBench's procedure and write the train and ``-val`` files.
 
@@ -149,6 +153,9 @@ def generate_dataset(
             (antmaze; default: the expert shipped with the package, :data:`~torchrl_ebm.experts.DEFAULT_ANT_EXPERT`).
         overwrite: regenerate even if both files exist.
         progress: show a tqdm bar.
+        spill_above_bytes: datasets whose arrays would take more than this many bytes are collected
+            into disk-backed arrays in a temporary folder beside the output (removed afterwards), not
+            in memory.
 
     Returns:
         ``(train_path, val_path)``.
@@ -177,12 +184,21 @@ def generate_dataset(
     reached = np.zeros(n_total, dtype=np.int64)
     start = time.perf_counter()
     bar = tqdm(total=n_total, desc=f"generate {task.dataset_id}", unit="ep", disable=not progress)
+    spill = tempfile.TemporaryDirectory(prefix=f".{task.dataset_id}-arrays-", dir=train_path.parent)
+
+    def allocate(ep: EpisodeArrays) -> dict[str, np.ndarray]:
+        shapes = {k: ((n_total * rows, *getattr(ep, k).shape[1:]), getattr(ep, k).dtype) for k in _FIELDS}
+        nbytes = sum(int(np.prod(shape)) * np.dtype(dtype).itemsize for shape, dtype in shapes.values())
+        if nbytes <= spill_above_bytes:
+            return {k: np.empty(shape, dtype) for k, (shape, dtype) in shapes.items()}
+        return {k: np.memmap(Path(spill.name) / f"{k}.bin", dtype=dtype, mode="w+", shape=shape)
+                for k, (shape, dtype) in shapes.items()}
 
     def place(results):
         nonlocal out
         for i, ep in results:
             if out is None:
-                out = {k: np.empty((n_total * rows, *getattr(ep, k).shape[1:]), getattr(ep, k).dtype) for k in _FIELDS}
+                out = allocate(ep)
             for k in _FIELDS:
                 out[k][i * rows : (i + 1) * rows] = getattr(ep, k)
             reached[i] = ep.goals_reached
@@ -198,14 +214,21 @@ def generate_dataset(
             with ctx.Pool(workers, initializer=_init_worker, initargs=(cfg, expert)) as pool:
                 for results in pool.imap_unordered(_collect_chunk, chunks):
                     place(results)
+    except BaseException:
+        out = None  # (a memmap holds its file open)
+        spill.cleanup()
+        raise
     finally:
         bar.close()
         _WORKER.clear()
     collect_seconds = time.perf_counter() - start
 
     split = n_train * rows
-    _atomic_savez(train_path, {k: v[:split] for k, v in out.items()})
-    _atomic_savez(val_path, {k: v[split:] for k, v in out.items()})
+    with spill:  # the disk-backed arrays (if any) are removed once both files are written, or on error
+        _atomic_savez(train_path, {k: v[:split] for k, v in out.items()})
+        _atomic_savez(val_path, {k: v[split:] for k, v in out.items()})
+        spilled = isinstance(out["observations"], np.memmap)
+        out = None
     meta = {
         "generator": "torchrl_ebm.data.generation",
         "dataset_id": task.dataset_id,
@@ -217,6 +240,7 @@ def generate_dataset(
         "collect_seconds": round(collect_seconds, 2),
         "total_seconds": round(time.perf_counter() - start, 2),
         "workers": workers,
+        "disk_backed_arrays": spilled,
         # navigate: commanded goals reached per episode (each reached goal is replaced by a new one);
         # stitch: the fraction of episodes that reach their goal; explore: no goal
         "goals_reached_per_episode": None if task.dataset_type == "explore" else
