@@ -1,6 +1,7 @@
 """Collect many runs' results.json into the results table (tasks x methods, mean ± std over seeds).
 
     python recipes/table.py 'runs=[outputs/pipeline/**/results.json]' out=outputs/table
+    python recipes/table.py 'runs=[results/**/results.json]' docs=docs/results.md   (the docs' table, from the committed runs)
 
 Accepts pipeline and train.py results; the methods are every registered agent's evaluation methods.
 Writes table.md, table.csv, the success-vs-maze-size plot and the per-category bar plot; published
@@ -16,6 +17,7 @@ from omegaconf import DictConfig
 
 from torchrl_ebm.agents import method_names
 from torchrl_ebm.viz import build_table
+from torchrl_ebm.viz.table import write_docs_section
 
 PUBLISHED = Path(__file__).resolve().parent / "config" / "published_ogbench.yaml"
 
@@ -25,6 +27,8 @@ def main(cfg: DictConfig) -> None:
     info = build_table(list(cfg.runs), cfg.out, cfg.only_size, names=method_names(),
                        published=yaml.safe_load(PUBLISHED.read_text()))
     print((Path(cfg.out) / "table.md").read_text())
+    if cfg.get("docs"):
+        print(f"wrote the table section of {write_docs_section(cfg.docs, cfg.out, list(cfg.runs))}")
     print(f"{len(info['files'])} result files")
 
 

@@ -5,9 +5,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import yaml
 
 from torchrl_ebm.agents import method_names
+from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.viz import build_table
 from torchrl_ebm.viz.table import costs, full_table_cost
 
@@ -112,3 +114,27 @@ def test_the_cost_of_each_cell_is_the_measured_training_time(tmp_path):
     assert "| pipeline dataset | 40 (1) | 40 (1) from pointmaze | 0.2 | 1% |" in cost  # once per task: 560 s
     est = full_table_cost(costs(sorted(glob.glob(str(tmp_path / "**" / "results.json"), recursive=True))))
     assert est["hilp"]["seconds"] == 900 * 14 * 3 and est["pipeline figures"]["seconds"] == 2 * 14 * 3
+
+
+def test_docs_section_is_regenerated_between_its_markers(tmp_path):
+    from torchrl_ebm.viz.table import DOCS_BEGIN, DOCS_END, write_docs_section
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "table.md").write_text("| dataset | EBM planner (ours) |\n|---|---|\n| x | 1 |")
+    for name in ("success_vs_maze_size.png", "success_per_category.png"):
+        (out / name).write_bytes(b"png")
+    doc = tmp_path / "docs" / "results.md"
+    doc.parent.mkdir()
+    doc.write_text(f"# Results\n\nbefore\n{DOCS_BEGIN}\nstale table\n{DOCS_END}\nafter\n")
+    write_docs_section(doc, out, ["results/**/results.json"])
+    text = doc.read_text()
+    assert text.startswith("# Results\n\nbefore\n") and text.endswith(f"{DOCS_END}\nafter\n")
+    assert "stale table" not in text and "| x | 1 |" in text
+    assert "runs=[results/**/results.json]" in text and "](figures/results_success_vs_maze_size.png)" in text
+    assert (doc.parent / "figures" / "results_success_per_category.png").read_bytes() == b"png"
+    write_docs_section(doc, out, ["results/**/results.json"])  # idempotent
+    assert doc.read_text() == text
+    doc.write_text("no markers")
+    with pytest.raises(OGBenchInputError, match="results-table:begin"):
+        write_docs_section(doc, out, ["x"])

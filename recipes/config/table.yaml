@@ -4,6 +4,7 @@
 runs:
   - outputs/pipeline/**/results.json
 out: outputs/table
+docs: null        # a markdown file whose <!-- results-table:begin/end --> section gets the table and plots
 only_size: null   # keep runs of this size only (cpu | paper | tiny); null: all, refused if they mix sizes
 
 hydra:
