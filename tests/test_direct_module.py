@@ -44,6 +44,18 @@ def test_keyword_call_and_missing_key_and_bad_outputs():
         bad(TensorDict(x=torch.zeros(1, 2), batch_size=[1]))
     with pytest.raises(TypeError, match="in_keys as a list"):
         DirectTensorDictModule(torch.nn.Linear(2, 3), in_keys={"x": "input"}, out_keys=["y"])
+    with pytest.raises(TypeError, match="method"):
+        DirectTensorDictModule(torch.nn.Linear(2, 3), in_keys=["x"], out_keys=["y"], method="forward")
+
+
+def test_skip_existing_is_honoured_as_by_tensordict_module():
+    from tensordict.nn import set_skip_existing
+
+    m = DirectTensorDictModule(torch.nn.Linear(2, 3), in_keys=["x"], out_keys=["y"])
+    td = TensorDict(x=torch.zeros(4, 2), y=torch.full((4, 3), 7.0), batch_size=[4])
+    with set_skip_existing(True):
+        assert torch.equal(m(td.clone())["y"], td["y"])
+    assert not torch.equal(m(td.clone())["y"], td["y"])
 
 
 def test_policies_never_convert_outputs_through_from_any(monkeypatch):

@@ -25,7 +25,16 @@ def _fingerprints_match(reference: dict, state: dict, prefix: str, what: str) ->
         for old, new in RENAMED.items():
             name = name.replace(old, new)
         t = state[prefix + name].double()
-        assert t.sum().item() == pytest.approx(total, rel=1e-4, abs=1e-6), f"{what}: {name}"
+        if norm < 1e-3:
+            # A tensor at rounding-noise level (at the smoke size two of the encoder's biases stay ~1e-4,
+            # their true gradients ~0): Adam scales rounding noise up to full-size steps, so its value
+            # depends on the CPU's kernels (an AVX2 EPYC and an AVX-512 Xeon give 15% different norms while
+            # every other tensor agrees to 1e-7). Only "still at noise level" is a property of the code.
+            assert t.norm().item() < 1e-3, f"{what}: {name} left noise level ({t.norm().item():.2e})"
+            continue
+        # a sum cancels: its tolerance is on the scale it could have (norm x sqrt(numel)), not on its value
+        assert t.sum().item() == pytest.approx(total, rel=1e-4, abs=max(1e-6, 1e-4 * norm * math.sqrt(t.numel()))), \
+            f"{what}: {name}"
         assert t.norm().item() == pytest.approx(norm, rel=1e-4, abs=1e-6), f"{what}: {name}"
         assert t.flatten()[:3].tolist() == pytest.approx(first, rel=1e-3, abs=1e-5), f"{what}: {name}"
 
@@ -182,4 +191,10 @@ def test_task_defaults_apply_per_task_family_and_size(compose_cfg):
     assert task_stage_defaults(cfg, "hilp") == ["train.steps=1", "agent.x=1", "train.steps=2"]  # later wins in hydra
     cfg.task_defaults = [{"task": ["*"]}]
     with pytest.raises(OGBenchInputError, match=r"task_defaults\[0\]"):
+        task_stage_defaults(cfg, "hilp")
+    cfg.task_defaults = [{"tasks": "antmaze-*"}]  # a string would match character by character
+    with pytest.raises(OGBenchInputError, match=r"task_defaults\[0\].tasks must be a list"):
+        task_stage_defaults(cfg, "hilp")
+    cfg.task_defaults = [{"tasks": ["*"], "stages": {"hilp": "train.steps=1"}}]
+    with pytest.raises(OGBenchInputError, match=r"stages.hilp must be a list"):
         task_stage_defaults(cfg, "hilp")

@@ -100,6 +100,9 @@ def test_the_cost_of_each_cell_is_the_measured_training_time(tmp_path):
         p.write_text(json.dumps({"task": "pointmaze-medium-navigate", "size": "cpu", "final": final, **res}))
 
     write("pipe", {"seed": 0, "wall_seconds": {"dataset": 40.0, "hilp": 999.0, "figures": 2.0}, "evaluation": {}})
+    # seed 1 found the dataset on disk: its dataset stage is no cost (only its figures count)
+    write("pipe1", {"seed": 1, "wall_seconds": {"dataset": 0.01, "figures": 2.0}, "evaluation": {},
+                    "dataset_generated": False})
     write("pipe/hilp", {"seed": 0, "agent": "hilp", "train_seconds_this_run": 900.0})
     for s in (0, 1):  # one seed stack of two seeds: 600 s in all
         write(f"stack/seed{s}", {"seed": s, "agent": "gciql",
@@ -108,12 +111,13 @@ def test_the_cost_of_each_cell_is_the_measured_training_time(tmp_path):
     cost = (tmp_path / "out" / "cost.md").read_text()
     assert "| pointmaze-medium-navigate | gciql | 2 | 300 | 600 |" in cost
     assert "| pointmaze-medium-navigate | hilp | 1 | 900 | 900 |" in cost
-    assert "| pointmaze-medium-navigate | pipeline dataset | 1 | 40 | 40 |" in cost and "All runs: 1542 s" in cost
+    assert "| pointmaze-medium-navigate | pipeline dataset | 1 | 40 | 40 |" in cost and "All runs: 1544 s" in cost
     # the whole table (6 pointmaze + 8 antmaze tasks x 3 seeds) at these costs; antmaze borrows pointmaze's
     assert "| gciql | 300 (2) | 300 (2) from pointmaze | 3.5 | 25% |" in cost  # 300 s x 14 tasks x 3 seeds = 3.5 h, of 14.2 h
     assert "| pipeline dataset | 40 (1) | 40 (1) from pointmaze | 0.2 | 1% |" in cost  # once per task: 560 s
     est = full_table_cost(costs(sorted(glob.glob(str(tmp_path / "**" / "results.json"), recursive=True))))
     assert est["hilp"]["seconds"] == 900 * 14 * 3 and est["pipeline figures"]["seconds"] == 2 * 14 * 3
+    assert est["pipeline dataset"]["seconds"] == 40 * 14
 
 
 def test_docs_section_is_regenerated_between_its_markers(tmp_path):

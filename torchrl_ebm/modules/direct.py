@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import dispatch, TensorDictModule
+from tensordict.nn import dispatch, skip_existing, TensorDictModule
 
 __all__ = ["DirectTensorDictModule"]
 
@@ -20,8 +20,11 @@ class DirectTensorDictModule(TensorDictModule):
     scale), so that search was about a third of it. The policies' modules (the planners' and HILP's
     skill modules, the actors' heads) use this class.
 
-    Outputs that are not tensors (dicts, tensordicts, several outputs of other types), calls with
-    positional extras or a ``tensordict_out`` take ``TensorDictModule``'s own path.
+    Calls with positional extras, a ``tensordict_out`` or ``inplace`` other than True take
+    ``TensorDictModule``'s own path; ``set_skip_existing(True)`` is honoured. Differences: a missing
+    in_key raises a ``KeyError`` naming it (``TensorDictModule`` with ``strict=False`` passes ``None``
+    to the module); the module must return tensors; ``method``, ``method_kwargs``, ``get_kwargs`` and
+    keyword ``in_keys`` are refused.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -36,12 +39,17 @@ class DirectTensorDictModule(TensorDictModule):
         if isinstance(in_keys, dict):
             raise TypeError(f"{type(self).__name__} takes in_keys as a list (the module's positional inputs); "
                             "use TensorDictModule for keyword in_keys")
+        unsupported = sorted(k for k in ("method", "method_kwargs", "get_kwargs") if kwargs.get(k) is not None)
+        if unsupported:
+            raise TypeError(f"{type(self).__name__} calls its module directly; {unsupported} need TensorDictModule")
         super().__init__(module, in_keys=in_keys, out_keys=out_keys, **kwargs)
 
     @dispatch(auto_batch_size=False)
     def forward(self, tensordict: TensorDictBase, *args, tensordict_out: TensorDictBase | None = None, **kwargs):
         if args or kwargs or tensordict_out is not None or self.inplace is not True:
             return super().forward(tensordict, *args, tensordict_out=tensordict_out, **kwargs)
+        if skip_existing() and all(key in tensordict.keys(True) for key in self.out_keys):
+            return tensordict  # set_skip_existing(True): as TensorDictModule, outputs already there are kept
         inputs = []
         for key in self.in_keys:
             value = tensordict.get(key, None)

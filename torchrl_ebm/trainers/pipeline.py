@@ -53,17 +53,22 @@ def _common(cfg: DictConfig) -> list[str]:
 def task_stage_defaults(cfg: DictConfig, stage: str) -> list[str]:
     """The ``train.yaml`` overrides of ``cfg.task_defaults`` for ``stage`` on this run's task and size.
 
-    ``task_defaults`` is a list of ``{tasks: [fnmatch patterns], sizes: [size names] (optional: all),
-    stages: {<stage>: [overrides]}}`` entries (``recipes/config/pipeline.yaml``: the CPU budget per
+    ``task_defaults`` is a list of ``{tasks: [fnmatch patterns of task names], sizes: [size names]
+    (optional: all), stages: {<stage>: [overrides]}}`` entries (``recipes/config/pipeline.yaml``: the CPU budget per
     maze family); every matching entry applies, in order, so a later entry wins.
     """
-    out = []
+    out, task = [], get_task(cfg.task).name
     for i, entry in enumerate(cfg.get("task_defaults") or []):
         unknown = set(entry) - {"tasks", "sizes", "stages"}
         if unknown or "tasks" not in entry:
             raise OGBenchInputError(f"task_defaults[{i}] must have 'tasks' (and optionally 'sizes', 'stages'), "
                                     f"got keys {sorted(entry)}")
-        if not any(fnmatch.fnmatchcase(cfg.task, pattern) for pattern in entry.tasks):
+        lists = {"tasks": entry.tasks, "sizes": entry.get("sizes", []) or [],
+                 **{f"stages.{k}": v for k, v in (entry.get("stages") or {}).items()}}
+        for field, value in lists.items():
+            if isinstance(value, str) or not OmegaConf.is_list(value) and not isinstance(value, (list, tuple)):
+                raise OGBenchInputError(f"task_defaults[{i}].{field} must be a list, got {value!r}")
+        if not any(fnmatch.fnmatchcase(task, pattern) for pattern in entry.tasks):
             continue
         if entry.get("sizes") is not None and cfg.size.name not in entry.sizes:
             continue
@@ -147,7 +152,8 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     the models it was trained on are unchanged), so a re-run continues after a crash. Each stage's
     config is ``compose_stage(overrides)`` of the training config (``recipes/config/train.yaml``):
     the run's task, seed, size, device and folders, ``agent=<stage>``, the models of the earlier
-    stages it requires, ``cfg.stage_defaults[<stage>]`` then ``cfg.overrides[<stage>]``.
+    stages it requires, ``cfg.stage_defaults[<stage>]``, the task's :func:`task_stage_defaults`, then
+    ``cfg.overrides[<stage>]``.
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -157,7 +163,8 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     walls = {}
 
     start = time.perf_counter()
-    if not all(p.exists() for p in dataset_paths(task, cfg.data_dir)):
+    generated = not all(p.exists() for p in dataset_paths(task, cfg.data_dir))
+    if generated:
         gen = cfg.get("generate") or {}
         generate_dataset(task, cfg.data_dir, seed=cfg.data_seed, num_episodes=gen.get("num_episodes"),
                          episode_length=gen.get("episode_length"), expert=gen.get("expert"), progress=progress)
@@ -216,7 +223,7 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     results = {
         "task": task.name, "seed": cfg.seed, "size": cfg.size.name, "agent": final, "stages": chain,
         "other_stages": others, "stale_stages": stale, "evaluation": evaluation, **extras, "latent_maze_spearman": corr["spearman"] if corr else None,
-        "wall_seconds": walls, "figures": figures,
+        "wall_seconds": walls, "dataset_generated": generated, "figures": figures,
         "artifacts": {stage: str(model_file(stages[stage], stage)) for stage in chain},
         "config": {"pipeline": OmegaConf.to_container(cfg, resolve=True),
                    **{stage: OmegaConf.to_container(c, resolve=True) for stage, c in stage_cfgs.items()}},

@@ -75,7 +75,10 @@ def costs(paths: list[str], size: str | None = None) -> dict[tuple[str, str], li
         task = get_task(res["task"]).name
         if "wall_seconds" in res:  # a pipeline summary: dataset and figures (its stages have their own files)
             for stage in ("dataset", "figures"):
-                if stage in res["wall_seconds"]:
+                # a run that found the dataset on disk did not generate it (older files: no flag, ~0 s)
+                found = res.get("dataset_generated") is False or (
+                    "dataset_generated" not in res and res["wall_seconds"].get("dataset", 0.0) < 1.0)
+                if stage in res["wall_seconds"] and not (stage == "dataset" and found):
                     out[(task, f"pipeline {stage}")].append(float(res["wall_seconds"][stage]))
             continue
         stack = (res.get("trained_with") or {}).get("seed_stack")
@@ -144,10 +147,13 @@ def full_table_cost_lines(cost: dict, seeds: int = 3) -> list[str]:
     grand = sum(e["seconds"] for e in est.values())
     for stage, e in est.items():
         cells = [f"{m:.0f} ({n})" + ("" if src == f else f" from {src}") for f, (m, n, src) in e["basis"].items()]
-        lines.append(f"| {stage} | " + " | ".join(cells) + f" | {e['seconds'] / 3600:.1f} | {100 * e['seconds'] / grand:.0f}% |")
+        lines.append(f"| {stage} | " + " | ".join(cells) + f" | {e['seconds'] / 3600:.1f} | "
+                     f"{100 * e['seconds'] / max(grand, 1e-9):.0f}% |")
     lines += ["", f"Estimated total: {grand / 3600:.1f} h of training on the machines these runs ran on (dataset "
               "generation once per task; evaluation excluded; a family with no run of a stage borrows the other's "
-              "mean, as marked; maze size assumed not to change training time)."]
+              "mean, as marked; maze size assumed not to change training time). A lower bound where a family "
+              "borrows: antmaze's datasets (the ant expert; explore's 5M transitions) and its 50k-step HILP cost "
+              "more than pointmaze's."]
     return lines
 
 

@@ -191,8 +191,15 @@ def generate_dataset(
         nbytes = sum(int(np.prod(shape)) * np.dtype(dtype).itemsize for shape, dtype in shapes.values())
         if nbytes <= spill_above_bytes:
             return {k: np.empty(shape, dtype) for k, (shape, dtype) in shapes.items()}
-        return {k: np.memmap(Path(spill.name) / f"{k}.bin", dtype=dtype, mode="w+", shape=shape)
-                for k, (shape, dtype) in shapes.items()}
+        arrays = {}
+        for k, (shape, dtype) in shapes.items():
+            path = Path(spill.name) / f"{k}.bin"
+            with open(path, "wb") as f:  # reserve the space: a full disk is an OSError here, not a SIGBUS later
+                size = int(np.prod(shape)) * np.dtype(dtype).itemsize
+                if hasattr(os, "posix_fallocate") and size:
+                    os.posix_fallocate(f.fileno(), 0, size)
+            arrays[k] = np.memmap(path, dtype=dtype, mode="r+", shape=shape)
+        return arrays
 
     def place(results):
         nonlocal out
