@@ -228,14 +228,16 @@ def plot_maze_size(tasks, methods, cells, names):
 
 def plot_categories(tasks, methods, cells, names):
     """Mean success per dataset category (navigate / stitch / explore), per method (paper Fig. 4)."""
-    cats = [c for c in ("navigate", "stitch", "explore") if any(get_task(t).dataset_type == c for t in tasks)]
+    # one group per (point / ant, category): the two families are never averaged together
+    cats = [(a, c) for a in ("point", "ant") for c in ("navigate", "stitch", "explore")
+            if any(get_task(t).agent == a and get_task(t).dataset_type == c for t in tasks)]
     fig, ax = plt.subplots(figsize=(6, 4))
     width = 0.8 / max(1, len(methods))
     for i, m in enumerate(methods):
-        ys = [np.mean([cells[(t, m)][0] for t in tasks if (t, m) in cells and get_task(t).dataset_type == c] or
-                      [np.nan]) for c in cats]
+        ys = [np.mean([cells[(t, m)][0] for t in tasks if (t, m) in cells and get_task(t).dataset_type == c
+                       and get_task(t).agent == a] or [np.nan]) for a, c in cats]
         ax.bar(np.arange(len(cats)) + i * width, ys, width, label=names[m])
-    ax.set_xticks(np.arange(len(cats)) + width * (len(methods) - 1) / 2, cats)
+    ax.set_xticks(np.arange(len(cats)) + width * (len(methods) - 1) / 2, [f"{a}maze {c}" for a, c in cats])
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(0, 100)
     ax.set_title("success per dataset category")
