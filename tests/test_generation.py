@@ -251,3 +251,18 @@ def test_an_interrupted_disk_backed_collection_leaves_nothing(tmp_path, monkeypa
         generate_dataset("pointmaze-medium-explore", tmp_path, num_episodes=40, episode_length=10, workers=1,
                          progress=False, spill_above_bytes=0)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_in_memory_collection_makes_no_temporary_folder(tmp_path, monkeypatch):
+    import torchrl_ebm.data.generation.generate as gen
+
+    made = []
+    real = gen.tempfile.TemporaryDirectory
+    monkeypatch.setattr(gen.tempfile, "TemporaryDirectory", lambda *a, **k: made.append(k) or real(*a, **k))
+    generate_dataset("pointmaze-medium-explore", tmp_path / "mem", num_episodes=2, episode_length=10, workers=1,
+                     progress=False)
+    assert made == []
+    generate_dataset("pointmaze-medium-explore", tmp_path / "disk", num_episodes=2, episode_length=10, workers=1,
+                     progress=False, spill_above_bytes=0)
+    assert len(made) == 1 and made[0]["dir"] == tmp_path / "disk"
+    assert not any(p.name.startswith(".") for p in (tmp_path / "disk").iterdir())

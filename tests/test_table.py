@@ -142,3 +142,13 @@ def test_docs_section_is_regenerated_between_its_markers(tmp_path):
     doc.write_text("no markers")
     with pytest.raises(OGBenchInputError, match="results-table:begin"):
         write_docs_section(doc, out, ["x"])
+
+
+def test_table_families_are_ogbench_point_and_ant_mazes_only():
+    from torchrl_ebm.viz.table import table_family
+
+    assert table_family("pointmaze-giant-stitch") == "pointmaze"
+    assert table_family("antmaze-medium-explore") == "antmaze"
+    assert table_family("PointMaze_Medium-v3") is None  # gymnasium-robotics: outside the table and its cost
+    cost = {("PointMaze_Medium-v3", "hilp"): [5.0], ("antmaze-medium-navigate", "hilp"): [10.0]}
+    assert full_table_cost(cost)["hilp"]["seconds"] == 10.0 * 14 * 3

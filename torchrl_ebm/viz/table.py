@@ -110,6 +110,12 @@ def write_costs(out: Path, cost: dict) -> None:
 TABLE_TASKS_PER_FAMILY = {"pointmaze": 6, "antmaze": 8}
 
 
+def table_family(task: str) -> str | None:
+    """The results table's family of ``task`` (``"pointmaze"`` / ``"antmaze"``), ``None`` outside OGBench."""
+    t = get_task(task)
+    return f"{t.agent}maze" if t.source == "ogbench" else None
+
+
 def full_table_cost(cost: dict, seeds: int = 3) -> dict[str, dict]:
     """The cost of the whole table from the measured one: per stage, the mean seconds per seed of
     each maze family's measured runs (a family with none measured borrows the other's, and says so)
@@ -120,7 +126,7 @@ def full_table_cost(cost: dict, seeds: int = 3) -> dict[str, dict]:
     """
     per: dict[tuple[str, str], list[float]] = defaultdict(list)
     for (task, stage), v in cost.items():
-        family = task.split("-")[0]
+        family = table_family(task)
         if family in TABLE_TASKS_PER_FAMILY:
             per[(family, stage)] += v
     out = {}
@@ -209,15 +215,20 @@ def plot_maze_size(tasks, methods, cells, names):
     """Success vs maze size, one line per method and dataset type (paper Fig. 3)."""
     fig, ax = plt.subplots(figsize=(6, 4))
     mazes = ["medium", "large", "giant"]
-    for m in methods:  # one line per method and (point / ant, dataset type): the families are never averaged
-        for family, dtype in sorted({(get_task(t).agent, get_task(t).dataset_type) for t in tasks}):
+    groups = sorted({(table_family(t), get_task(t).dataset_type) for t in tasks})
+    styles = [(mk, ls) for ls in ("-", "--", ":", "-.") for mk in "os^Dv"]
+    # one line per method and (point / ant, dataset type): the families are never averaged; a method keeps
+    # its colour, a (family, dataset type) its marker and dash, so no two lines look alike
+    for i, m in enumerate(methods):
+        for j, (family, dtype) in enumerate(groups):
             ys = []
             for maze in mazes:
                 vals = [cells[(t, m)][0] for t in tasks if (t, m) in cells and get_task(t).maze == maze
-                        and get_task(t).dataset_type == dtype and get_task(t).agent == family]
+                        and get_task(t).dataset_type == dtype and table_family(t) == family]
                 ys.append(np.mean(vals) if vals else np.nan)
             if not np.isnan(ys).all():
-                ax.plot(mazes, ys, "o-", label=f"{names[m]} / {family}maze {dtype}")
+                marker, dash = styles[j % len(styles)]
+                ax.plot(mazes, ys, marker=marker, linestyle=dash, color=f"C{i % 10}", label=f"{names[m]} / {family} {dtype}")
     ax.set_xlabel("maze size")
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(0, 100)

@@ -184,16 +184,21 @@ def generate_dataset(
     reached = np.zeros(n_total, dtype=np.int64)
     start = time.perf_counter()
     bar = tqdm(total=n_total, desc=f"generate {task.dataset_id}", unit="ep", disable=not progress)
-    spill = tempfile.TemporaryDirectory(prefix=f".{task.dataset_id}-arrays-", dir=train_path.parent)
+    spill: list[tempfile.TemporaryDirectory] = []  # created only when the dataset is collected on disk
+
+    def cleanup() -> None:
+        for folder in spill:
+            folder.cleanup()
 
     def allocate(ep: EpisodeArrays) -> dict[str, np.ndarray]:
         shapes = {k: ((n_total * rows, *getattr(ep, k).shape[1:]), getattr(ep, k).dtype) for k in _FIELDS}
         nbytes = sum(int(np.prod(shape)) * np.dtype(dtype).itemsize for shape, dtype in shapes.values())
         if nbytes <= spill_above_bytes:
             return {k: np.empty(shape, dtype) for k, (shape, dtype) in shapes.items()}
+        spill.append(tempfile.TemporaryDirectory(prefix=f".{task.dataset_id}-arrays-", dir=train_path.parent))
         arrays = {}
         for k, (shape, dtype) in shapes.items():
-            path = Path(spill.name) / f"{k}.bin"
+            path = Path(spill[0].name) / f"{k}.bin"
             with open(path, "wb") as f:  # reserve the space: a full disk is an OSError here, not a SIGBUS later
                 size = int(np.prod(shape)) * np.dtype(dtype).itemsize
                 if hasattr(os, "posix_fallocate") and size:
@@ -223,7 +228,7 @@ def generate_dataset(
                     place(results)
     except BaseException:
         out = None  # (a memmap holds its file open)
-        spill.cleanup()
+        cleanup()
         raise
     finally:
         bar.close()
@@ -231,11 +236,13 @@ def generate_dataset(
     collect_seconds = time.perf_counter() - start
 
     split = n_train * rows
-    with spill:  # the disk-backed arrays (if any) are removed once both files are written, or on error
+    spilled = bool(spill)
+    try:  # the disk-backed arrays (if any) are removed once both files are written, or on error
         _atomic_savez(train_path, {k: v[:split] for k, v in out.items()})
         _atomic_savez(val_path, {k: v[split:] for k, v in out.items()})
-        spilled = isinstance(out["observations"], np.memmap)
+    finally:
         out = None
+        cleanup()
     meta = {
         "generator": "torchrl_ebm.data.generation",
         "dataset_id": task.dataset_id,
