@@ -89,3 +89,30 @@ def test_latent_maze_correlation_of_an_ideal_encoder():
     assert len(res["per_reference"]) == 5 and 0.3 < res["spearman"] < 0.99
     starts = task_start_xys("pointmaze-medium-navigate")
     assert starts[0] == (0.0, 0.0) and starts[1] == (0.0, 20.0)
+
+
+def test_ant_episodes_report_how_many_turned_the_ant_over(monkeypatch):
+    import torchrl_ebm.evaluation.rollout as rollout
+
+    still = TensorDictModule(_Still(), in_keys=["observation", "goal"], out_keys=["action"])
+    ant = nn.Module()  # zero actions of the ant's size
+    ant.forward = lambda observation, goal: torch.zeros(*observation.shape[:-1], 8)
+    ant = TensorDictModule(ant, in_keys=["observation", "goal"], out_keys=["action"])
+    res = evaluate_goal_policy(ant, "antmaze-medium-navigate", episodes_per_task=2, task_ids=[1, 2],
+                               max_episode_steps=20, progress=False)
+    assert res["turned_over"] == {"task1": 0.0, "task2": 0.0}  # standing still, the ant stays upright
+    # the bookkeeping: an episode counts once it is on its back at any step before it ends
+    calls = []
+
+    def second_env_flips_at_step_5(obs):
+        calls.append(None)
+        out = torch.zeros(obs.shape[:-1], dtype=torch.bool)
+        out[1] = len(calls) == 5
+        return out
+
+    monkeypatch.setattr(rollout, "turned_over", second_env_flips_at_step_5)
+    res = evaluate_goal_policy(ant, "antmaze-medium-navigate", episodes_per_task=2, task_ids=[1, 2],
+                               max_episode_steps=20, progress=False)
+    assert res["turned_over"] == {"task1": 0.5, "task2": 0.0}
+    assert "turned_over" not in evaluate_goal_policy(still, "pointmaze-medium-navigate", episodes_per_task=1,
+                                                     task_ids=[1], max_episode_steps=5, progress=False)

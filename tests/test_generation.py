@@ -197,6 +197,11 @@ def test_antmaze_generation_with_an_expert_file(tmp_path):
     assert arrays["qpos"].shape == (42, 15) and arrays["qvel"].shape == (42, 14)
     assert np.abs(arrays["actions"]).max() <= 1.0
     np.testing.assert_allclose(arrays["observations"], np.concatenate([arrays["qpos"], arrays["qvel"]], -1), atol=1e-6)
+    meta = json.loads(train.with_suffix(".json").read_text())
+    from torchrl_ebm.tasks import turned_over
+
+    episodes = arrays["qpos"].reshape(2, 21, 15)
+    assert meta["episodes_turned_over"] == np.mean([turned_over(ep).any() for ep in episodes])
     # without noise the actions are the expert's own: the same file gives the same data, other weights other data
     kw = dict(num_episodes=1, episode_length=10, workers=1, noise=0.0, progress=False)
     a = read_ogbench_file(generate_dataset("antmaze-medium-stitch", tmp_path / "a", expert=path, **kw)[0])

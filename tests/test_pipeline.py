@@ -198,3 +198,22 @@ def test_task_defaults_apply_per_task_family_and_size(compose_cfg):
     cfg.task_defaults = [{"tasks": ["*"], "stages": {"hilp": "train.steps=1"}}]
     with pytest.raises(OGBenchInputError, match=r"stages.hilp must be a list"):
         task_stage_defaults(cfg, "hilp")
+
+
+def test_the_report_says_how_often_the_ant_turned_over(tmp_path):
+    from torchrl_ebm.trainers.pipeline import write_report
+
+    def ev(rate, turned=None):
+        out = {"per_task": {"task1": rate, "task2": 0.0}, "overall": rate / 2, "episodes_per_task": 50}
+        return out if turned is None else {**out, "turned_over": {"task1": turned, "task2": 0.5}}
+
+    res = {"task": "antmaze-medium-navigate", "seed": 0, "size": "cpu", "latent_maze_spearman": 0.9,
+           "evaluation": {"hilp": ev(0.1, 0.8), "ebm": ev(0.6, 0.2)}, "wall_seconds": {"hilp": 1.0},
+           "figures": {}, "config": {}}
+    write_report(tmp_path, res)
+    text = (tmp_path / "report.md").read_text()
+    assert "Episodes per task: 50. Latent/maze-distance Spearman: 0.900." in text
+    assert "| HILP | 80 | 50 | 65.0 |" in text and "| EBM planner | 20 | 50 | 35.0 |" in text
+    res["evaluation"] = {"hilp": ev(0.1)}  # pointmaze: no such table
+    write_report(tmp_path, res)
+    assert "turned over" not in (tmp_path / "report.md").read_text()

@@ -12,7 +12,7 @@ from functools import lru_cache
 
 from torchrl_ebm.errors import OGBenchInputError
 
-__all__ = ["OGBenchTask", "GymRoboticsTask", "get_task", "list_tasks", "AGENTS", "MAZES", "DATASET_TYPES"]
+__all__ = ["OGBenchTask", "GymRoboticsTask", "get_task", "list_tasks", "turned_over", "AGENTS", "MAZES", "DATASET_TYPES"]
 
 AGENTS = ("point", "ant")
 MAZES = ("medium", "large", "giant")
@@ -251,3 +251,20 @@ def get_task(name: str | OGBenchTask) -> OGBenchTask:
         f"maze in {MAZES}, type in {DATASET_TYPES} (e.g. 'pointmaze-medium-navigate'), or a gymnasium-robotics "
         f"maze id ('PointMaze_Medium-v3', 'AntMaze_Large-v5', ...)"
     )
+
+
+def turned_over(state):
+    """Whether the ant is on its back: its torso's up axis points below the horizon.
+
+    ``state [..., >= 7]``: the ant's qpos or observation (both start with xyz and the torso
+    quaternion ``(w, x, y, z)`` at ``[..., 3:7]``); the up axis' vertical component is
+    ``1 - 2 (x^2 + y^2)``. NumPy arrays and torch tensors alike. The ant cannot right itself, so
+    an episode that turns it over is spent on its back from then on.
+
+    Examples:
+        >>> import numpy as np
+        >>> turned_over(np.array([[0, 0, 0.5, 1, 0, 0, 0], [0, 0, 0.5, 0, 1, 0, 0]]))
+        array([False,  True])
+    """
+    q = state[..., 3:7]
+    return 1.0 - 2.0 * (q[..., 1] ** 2 + q[..., 2] ** 2) < 0.0

@@ -16,7 +16,7 @@ from torchrl_ebm.devices import module_device
 from torchrl_ebm.envs.ogbench_env import make_ogbench_env, make_task_batch_env, NUM_EVAL_TASKS
 from torchrl_ebm.envs.vector_env import OGBenchVectorEnv
 from torchrl_ebm.errors import OGBenchInputError
-from torchrl_ebm.tasks import OGBenchTask, get_task
+from torchrl_ebm.tasks import get_task, OGBenchTask, turned_over
 
 __all__ = ["evaluate_goal_policy"]
 
@@ -64,7 +64,9 @@ def evaluate_goal_policy(
 
     Returns:
         ``{"per_task": {"task1": rate, ...}, "overall": mean over tasks, "episodes_per_task",
-        "episode_lengths": {"task1": mean length, ...}, "env_steps", "seconds"}``.
+        "episode_lengths": {"task1": mean length, ...}, "env_steps", "seconds"}``; for the ant also
+        ``"turned_over": {"task1": fraction, ...}``, the episodes in which the ant ended up on its back
+        (:func:`~torchrl_ebm.tasks.turned_over` at some step before the episode ended).
     """
     task = get_task(task)
     if episodes_per_task < 1:
@@ -96,6 +98,8 @@ def evaluate_goal_policy(
     finished = torch.zeros(n, dtype=torch.bool, device=device)
     success = torch.zeros(n, dtype=torch.bool, device=device)
     length = torch.full((n,), steps, dtype=torch.long, device=device)
+    # ant: whether an episode turned the ant onto its back (it cannot right itself): the usual failure
+    turned = torch.zeros(n, dtype=torch.bool, device=device) if task.agent == "ant" else None
     env_steps = 0
     try:
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -108,6 +112,8 @@ def evaluate_goal_policy(
                 env_steps += int((~finished).sum())
                 done = td.get(("next", "done")).reshape(n) & ~finished
                 success |= done & td.get(("next", "success")).reshape(n)
+                if turned is not None:
+                    turned |= ~finished & turned_over(td.get(("next", "observation"))).reshape(n)
                 length[done] = t + 1
                 finished |= done
                 if finished.all():
@@ -117,13 +123,15 @@ def evaluate_goal_policy(
     finally:
         env.close()
     ids, success, length = torch.tensor(worker_tasks), success.cpu(), length.cpu()
-    per_task, lengths = {}, {}
+    per_task, lengths, turned_per_task = {}, {}, {}
     for k in task_ids:
         mask = ids == int(k)
         name = "custom" if custom else (f"pair{int(k)}" if pairs is not None else f"task{int(k)}")
         per_task[name] = success[mask].float().mean().item()
         lengths[name] = length[mask].float().mean().item()
-    return {
+        if turned is not None:
+            turned_per_task[name] = turned.cpu()[mask].float().mean().item()
+    out = {
         "per_task": per_task,
         "overall": sum(per_task.values()) / len(per_task),
         "episodes_per_task": episodes_per_task,
@@ -131,3 +139,6 @@ def evaluate_goal_policy(
         "env_steps": env_steps,
         "seconds": time.perf_counter() - start,
     }
+    if turned is not None:
+        out["turned_over"] = turned_per_task
+    return out

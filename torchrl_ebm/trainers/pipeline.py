@@ -132,6 +132,13 @@ def write_report(run_dir: Path, results: dict) -> None:
     lines += ["", f"Episodes per task: {ev[methods[0]]['episodes_per_task']}."]
     if results.get("latent_maze_spearman") is not None:
         lines[-1] += f" Latent/maze-distance Spearman: {results['latent_maze_spearman']:.3f}."
+    turned = [m for m in methods if "turned_over" in ev[m]]
+    if turned:  # the ant: how many episodes ended with it on its back (it cannot right itself)
+        lines += ["", "Episodes in which the ant turned over (%):", "",
+                  "| method | " + " | ".join(tasks) + " | overall |", "|---" * (len(tasks) + 2) + "|"]
+        for m in turned:
+            row = [100 * ev[m]["turned_over"][t] for t in tasks]
+            lines.append(f"| {names.get(m, m)} | " + " | ".join(f"{v:.0f}" for v in row) + f" | {sum(row) / len(row):.1f} |")
     lines += ["", "| stage | seconds |", "|---|---|"]
     lines += [f"| {k} | {v:.0f} |" for k, v in results["wall_seconds"].items()]
     lines += ["", "## Figures", ""]

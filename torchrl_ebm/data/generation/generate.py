@@ -26,11 +26,12 @@ from torchrl_ebm.data.generation.collect import EpisodeArrays, collect_episode
 from torchrl_ebm.data.generation.policies import DirectionPolicy, make_direction_policy
 from torchrl_ebm.data.generation.simulator import LocomazeSimulator
 from torchrl_ebm.errors import OGBenchInputError
-from torchrl_ebm.tasks import OGBenchTask, get_task
+from torchrl_ebm.tasks import get_task, OGBenchTask, turned_over
 
 __all__ = ["GenerationConfig", "generate_dataset", "default_data_dir", "dataset_paths"]
 
 _FIELDS = ("observations", "actions", "terminals", "qpos", "qvel")
+
 
 
 def default_data_dir() -> Path:
@@ -182,6 +183,7 @@ def generate_dataset(
 
     out: dict[str, np.ndarray] | None = None
     reached = np.zeros(n_total, dtype=np.int64)
+    flipped = np.zeros(n_total, dtype=bool)  # ant: the episode turned the ant upside down at some step
     start = time.perf_counter()
     bar = tqdm(total=n_total, desc=f"generate {task.dataset_id}", unit="ep", disable=not progress)
     spill: list[tempfile.TemporaryDirectory] = []  # created only when the dataset is collected on disk
@@ -214,6 +216,8 @@ def generate_dataset(
             for k in _FIELDS:
                 out[k][i * rows : (i + 1) * rows] = getattr(ep, k)
             reached[i] = ep.goals_reached
+            if task.agent == "ant":
+                flipped[i] = bool(turned_over(ep.qpos).any())
         bar.update(len(results))
 
     try:
@@ -259,6 +263,9 @@ def generate_dataset(
         # stitch: the fraction of episodes that reach their goal; explore: no goal
         "goals_reached_per_episode": None if task.dataset_type == "explore" else
         round(float(reached[:n_train].mean()), 3),
+        # ant: the fraction of (training) episodes in which the noisy expert turns the ant upside down
+        # (it cannot right itself: the rest of such an episode is spent on its back)
+        "episodes_turned_over": round(float(flipped[:n_train].mean()), 4) if task.agent == "ant" else None,
     }
     meta_path = train_path.with_suffix(".json")
     tmp = meta_path.with_name(meta_path.name + ".tmp")
