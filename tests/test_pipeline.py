@@ -100,6 +100,8 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
     both = run_pipeline(gcbc_cfg, run, compose_stage=compose_train, progress=False)
     assert both["stages"] == ["gcbc"] and set(both["other_stages"]) == {"hilp", "ebm"}
     assert set(both["evaluation"]) == {"gcbc", "ebm", "hilp", "hilp_plan"}
+    # the other stages' extras stay in the summary: the folder's HILP encoder keeps its Spearman
+    assert both["latent_maze_spearman"] == saved["latent_maze_spearman"] is not None
     assert both["evaluation"]["ebm"] == saved["evaluation"]["ebm"]  # read from the finished stage, not redone
     assert (run / "ebm" / "ebm_model.pt").stat().st_mtime_ns == mtime and "| GCBC |" in (run / "report.md").read_text()
     # the paper's energy model (trajectory goals only) on the same HILP model: its own row

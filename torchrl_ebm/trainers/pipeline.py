@@ -223,9 +223,8 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
             stale[stage] = f"{', '.join(changed)} changed since it was trained"
             continue
         others[stage] = str(path.relative_to(run_dir))
-        for key, value in res.get("final", {}).items():
-            if isinstance(value, dict) and "per_task" in value:
-                evaluation.setdefault(key, value)
+        for key, value in res.get("final", {}).items():  # their extras too (HILP's Spearman, the basin, ...)
+            (evaluation if isinstance(value, dict) and "per_task" in value else extras).setdefault(key, value)
     corr = extras.get("latent_maze_correlation")
     results = {
         "task": task.name, "seed": cfg.seed, "size": cfg.size.name, "agent": final, "stages": chain,
