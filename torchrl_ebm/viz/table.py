@@ -248,7 +248,7 @@ def plot_categories(tasks, methods, cells, names):
         ys = [np.mean([cells[(t, m)][0] for t in tasks if (t, m) in cells and get_task(t).dataset_type == c
                        and get_task(t).agent == a] or [np.nan]) for a, c in cats]
         ax.bar(np.arange(len(cats)) + i * width, ys, width, label=names[m])
-    ax.set_xticks(np.arange(len(cats)) + width * (len(methods) - 1) / 2, [f"{a}maze {c}" for a, c in cats])
+    ax.set_xticks(np.arange(len(cats)) + width * (len(methods) - 1) / 2, [f"{a}maze\n{c}" for a, c in cats])
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(0, 100)
     ax.set_title("success per dataset category")
