@@ -123,6 +123,7 @@ def evaluate_goal_policy(
     finally:
         env.close()
     ids, success, length = torch.tensor(worker_tasks), success.cpu(), length.cpu()
+    turned = None if turned is None else turned.cpu()
     per_task, lengths, turned_per_task = {}, {}, {}
     for k in task_ids:
         mask = ids == int(k)
@@ -130,7 +131,7 @@ def evaluate_goal_policy(
         per_task[name] = success[mask].float().mean().item()
         lengths[name] = length[mask].float().mean().item()
         if turned is not None:
-            turned_per_task[name] = turned.cpu()[mask].float().mean().item()
+            turned_per_task[name] = turned[mask].float().mean().item()
     out = {
         "per_task": per_task,
         "overall": sum(per_task.values()) / len(per_task),

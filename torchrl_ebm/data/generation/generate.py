@@ -33,7 +33,6 @@ __all__ = ["GenerationConfig", "generate_dataset", "default_data_dir", "dataset_
 _FIELDS = ("observations", "actions", "terminals", "qpos", "qvel")
 
 
-
 def default_data_dir() -> Path:
     """``$OGBENCH_DATA_DIR`` or OGBench's own default ``~/.ogbench/data``."""
     return Path(os.environ.get("OGBENCH_DATA_DIR", "~/.ogbench/data")).expanduser()
@@ -186,21 +185,22 @@ def generate_dataset(
     flipped = np.zeros(n_total, dtype=bool)  # ant: the episode turned the ant upside down at some step
     start = time.perf_counter()
     bar = tqdm(total=n_total, desc=f"generate {task.dataset_id}", unit="ep", disable=not progress)
-    spill: list[tempfile.TemporaryDirectory] = []  # created only when the dataset is collected on disk
+    spill: tempfile.TemporaryDirectory | None = None  # created only when the dataset is collected on disk
 
     def cleanup() -> None:
-        for folder in spill:
-            folder.cleanup()
+        if spill is not None:
+            spill.cleanup()
 
     def allocate(ep: EpisodeArrays) -> dict[str, np.ndarray]:
         shapes = {k: ((n_total * rows, *getattr(ep, k).shape[1:]), getattr(ep, k).dtype) for k in _FIELDS}
         nbytes = sum(int(np.prod(shape)) * np.dtype(dtype).itemsize for shape, dtype in shapes.values())
         if nbytes <= spill_above_bytes:
             return {k: np.empty(shape, dtype) for k, (shape, dtype) in shapes.items()}
-        spill.append(tempfile.TemporaryDirectory(prefix=f".{task.dataset_id}-arrays-", dir=train_path.parent))
+        nonlocal spill
+        spill = tempfile.TemporaryDirectory(prefix=f".{task.dataset_id}-arrays-", dir=train_path.parent)
         arrays = {}
         for k, (shape, dtype) in shapes.items():
-            path = Path(spill[0].name) / f"{k}.bin"
+            path = Path(spill.name) / f"{k}.bin"
             with open(path, "wb") as f:  # reserve the space: a full disk is an OSError here, not a SIGBUS later
                 size = int(np.prod(shape)) * np.dtype(dtype).itemsize
                 if hasattr(os, "posix_fallocate") and size:
@@ -240,7 +240,7 @@ def generate_dataset(
     collect_seconds = time.perf_counter() - start
 
     split = n_train * rows
-    spilled = bool(spill)
+    spilled = spill is not None
     try:  # the disk-backed arrays (if any) are removed once both files are written, or on error
         _atomic_savez(train_path, {k: v[:split] for k, v in out.items()})
         _atomic_savez(val_path, {k: v[split:] for k, v in out.items()})
