@@ -142,3 +142,53 @@ def test_batched_layers_fall_back_to_vmap_for_other_members():
         ens = StackedEnsemble(factory, 2)
         assert ens._program is None
         assert ens(torch.randn(5, 3)).shape == (2, 5, 2)
+
+
+def test_plain_chain_calls_the_same_ops_and_steps_aside_for_hooks_and_autocast():
+    from torchrl_ebm.modules.mlp import call_plain_chain, FullPrecisionLinear, plain_chain
+
+    torch.manual_seed(0)
+    net = make_mlp(5, 3, (16, 16))
+    with torch.no_grad():
+        for p in net.parameters():  # non-trivial LayerNorm affines
+            p.add_(torch.randn_like(p) * 0.3)
+    layers = plain_chain(net)
+    assert [type(m) for m in layers] == [nn.Linear, nn.GELU, nn.LayerNorm] * 2 + [FullPrecisionLinear]
+    x = torch.randn(7, 5)
+    torch.testing.assert_close(call_plain_chain(layers, x), net(x), rtol=0, atol=0)  # bitwise
+    # gradients through the functional ops equal the module's
+    wrapped = ConcatInputs(net)
+    a, b = x[:, :2].clone().requires_grad_(), x[:, 2:].clone().requires_grad_()
+    wrapped(a, b).square().sum().backward()
+    grads = [p.grad.clone() for p in net.parameters()]
+    net.zero_grad()
+    net(torch.cat([a, b], -1)).square().sum().backward()
+    for g, p in zip(grads, net.parameters()):
+        torch.testing.assert_close(g, p.grad, rtol=0, atol=0)
+    # a hook is honoured: the module itself runs
+    calls = []
+    handle = net[0].register_forward_hook(lambda m, i, o: calls.append(1))
+    assert call_plain_chain(layers, x) is None
+    wrapped(a, b)
+    assert calls == [1]
+    handle.remove()
+    with torch.autocast("cpu", dtype=torch.bfloat16):  # FullPrecisionLinear's rule needs the module
+        assert call_plain_chain(layers, x) is None
+        assert wrapped(a, b).dtype == torch.float32
+    # not plain: a parametrized layer, dropout
+    assert plain_chain(nn.Sequential(nn.Linear(2, 2), nn.Dropout())) is None
+    assert plain_chain(nn.utils.parametrizations.spectral_norm(nn.Linear(2, 2))) is None
+    # a replaced net is re-read
+    wrapped.net = nn.Linear(5, 1)
+    assert wrapped(a, b).shape == (7, 1)
+
+
+def test_member_inference_runs_the_plain_chain_bitwise():
+    torch.manual_seed(0)
+    enc = HilbertEncoder(2, latent_dim=4, num_cells=(8, 8))
+    _perturbed(enc.ensemble)
+    x = torch.randn(5, 2)
+    with_grad = enc.encode(x, member=1).detach()
+    with torch.no_grad():
+        torch.testing.assert_close(enc.encode(x, member=1), with_grad, rtol=0, atol=0)
+        assert enc.ensemble._inference_members[1][2] is not None  # the cached copy is a plain chain

@@ -12,7 +12,7 @@ from torch import nn
 
 from torchrl.modules import MLP
 
-from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear
+from torchrl_ebm.modules.mlp import call_plain_chain, ConcatInputs, FullPrecisionLinear, plain_chain
 
 __all__ = ["StackedEnsemble"]
 
@@ -119,7 +119,7 @@ class StackedEnsemble(nn.Module):
         # A parameter-free skeleton the stacked parameters are swapped into, held in a plain list
         # (not a submodule, so its placeholder tensors are neither trained, moved nor saved).
         self._skeletons = [members[0].to("meta")]
-        self._inference_members: dict[int, tuple[int, nn.Module]] = {}
+        self._inference_members: dict[int, tuple[int, nn.Module, tuple | None]] = {}
         self._first_key = next(iter(self.params.keys(True, True)))
         self._program = _batched_program(self._skeleton) if batched_layers else None
 
@@ -189,7 +189,8 @@ class StackedEnsemble(nn.Module):
 
         With gradients disabled (planning, evaluation) it runs a cached plain copy of the module
         whose parameters are views of member ``k``'s stacked ones (so it follows training and
-        ``load_state_dict``), skipping the per-call parameter swap.
+        ``load_state_dict``), skipping the per-call parameter swap; a plain MLP copy is called
+        layer by layer as functional ops (:func:`~torchrl_ebm.modules.mlp.call_plain_chain`).
         """
         first = self.params.get(self._first_key)
         if torch.is_grad_enabled() or torch._C._functorch.is_functorch_wrapped_tensor(first):
@@ -201,5 +202,11 @@ class StackedEnsemble(nn.Module):
         if cached is None or cached[0] != ptr:
             module = copy.deepcopy(self._skeleton)
             self.params[k].detach().to_module(module)
-            cached = self._inference_members[k] = (ptr, module)
-        return cached[1](*inputs)
+            chain = plain_chain(module) if type(module) in (nn.Sequential, MLP) else None
+            cached = self._inference_members[k] = (ptr, module, chain)
+        _, module, chain = cached
+        if chain is not None and (len(inputs) == 1 or type(module) is MLP):  # torchrl's MLP concatenates
+            out = call_plain_chain(chain, torch.cat(inputs, -1) if len(inputs) > 1 else inputs[0])
+            if out is not None:
+                return out
+        return module(*inputs)

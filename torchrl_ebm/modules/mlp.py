@@ -4,10 +4,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
+import torch.nn.functional as F
 from torch import nn
+from torch.nn.modules import module as _module_globals
 from torchrl.modules import MLP
 
-__all__ = ["ConcatInputs", "FullPrecisionLinear", "make_mlp", "xavier_uniform_init_", "variance_scaling_uniform_"]
+__all__ = ["ConcatInputs", "FullPrecisionLinear", "make_mlp", "xavier_uniform_init_", "variance_scaling_uniform_",
+           "plain_chain", "call_plain_chain"]
 
 _ACTIVATIONS = {"gelu": nn.GELU, "relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 
@@ -111,8 +114,74 @@ def xavier_uniform_init_(module: nn.Module) -> nn.Module:
     return module
 
 
+# stateless elementwise layers a plain chain calls through their own ``forward``
+_CHAIN_ELEMENTWISE = (nn.GELU, nn.ReLU, nn.Tanh, nn.ELU, nn.SiLU, nn.Identity)
+
+
+def plain_chain(module: nn.Module) -> tuple[nn.Module, ...] | None:
+    """The layers of ``module`` in call order when it is a plain chain, else ``None``.
+
+    A plain chain is ``nn.Sequential`` / torchrl ``MLP`` nesting (an ``MLP`` called with one input
+    is a ``Sequential``) of ``nn.Linear``, :class:`FullPrecisionLinear`, 1-D ``nn.LayerNorm`` and the
+    stateless activations (GELU, ReLU, Tanh, ELU, SiLU, Identity); a parametrized layer (e.g. spectral
+    norm) is not one. :func:`call_plain_chain` runs such a chain as the functional ops of its layers.
+
+    Examples:
+        >>> len(plain_chain(make_mlp(2, 3, (8, 8))))   # Linear, GELU, LayerNorm twice, then Linear
+        7
+        >>> plain_chain(nn.Sequential(nn.Dropout())) is None
+        True
+    """
+    layers = []
+
+    def walk(m: nn.Module) -> bool:
+        if type(m) in (nn.Sequential, MLP):
+            return all(walk(child) for child in m.children())
+        if type(m) in (nn.Linear, FullPrecisionLinear) or type(m) in _CHAIN_ELEMENTWISE or (
+                type(m) is nn.LayerNorm and len(m.normalized_shape) == 1):
+            layers.append(m)
+            return True
+        return False
+
+    return tuple(layers) if walk(module) else None
+
+
+def _hooked(modules) -> bool:
+    """Whether ``nn.Module.__call__`` would do more than call ``forward`` (the test of its fast path)."""
+    g = _module_globals
+    if (g._global_forward_hooks or g._global_forward_pre_hooks or g._global_backward_hooks
+            or g._global_backward_pre_hooks or torch._C._get_tracing_state()):
+        return True
+    return any(m._forward_hooks or m._forward_pre_hooks or m._backward_hooks or m._backward_pre_hooks
+               for m in modules)
+
+
+def call_plain_chain(layers: tuple[nn.Module, ...], x: torch.Tensor) -> torch.Tensor | None:
+    """``x`` through the layers of a :func:`plain_chain` as direct ``F.linear`` / ``F.layer_norm`` /
+    activation calls, the same ops ``nn.Module.__call__`` would reach (bitwise the same result),
+    without its per-layer dispatch (hook and tracing checks: ~2-3 us a layer on our 2-core machines,
+    a tenth of a batch-1 decision). Returns ``None`` (the caller runs the module itself) when a layer
+    or a global hook is registered, under ``torch.jit`` tracing, under ``torch.autocast`` (:class:`FullPrecisionLinear`'s
+    float32 rule) and while ``torch.compile`` traces.
+    """
+    if torch.is_autocast_enabled(x.device.type) or torch.compiler.is_compiling() or _hooked(layers):
+        return None
+    for m in layers:
+        t = type(m)
+        if t is nn.Linear or t is FullPrecisionLinear:
+            x = F.linear(x, m.weight, m.bias)
+        elif t is nn.LayerNorm:
+            x = F.layer_norm(x, m.normalized_shape, m.weight, m.bias, m.eps)
+        else:
+            x = m.forward(x)
+    return x
+
+
 class ConcatInputs(nn.Module):
     """Concatenates its inputs on the last dim, then applies ``net``: ``(x_1 [*B, d_1], ...) -> net([*B, sum d_i])``.
+
+    When ``net`` is a :func:`plain_chain` (the MLPs of this package), its layers are called as
+    functional ops (:func:`call_plain_chain`: the same ops and result, less per-layer dispatch).
 
     Examples:
         >>> ConcatInputs(nn.Linear(5, 1))(torch.zeros(4, 2), torch.zeros(4, 3)).shape
@@ -124,7 +193,12 @@ class ConcatInputs(nn.Module):
         self.net = net
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
-        return self.net(torch.cat(inputs, -1))
+        x = torch.cat(inputs, -1)
+        chain = self.__dict__.get("_chain")
+        if chain is None or chain[0] is not self.net:  # built once per net (a replaced net is re-read)
+            chain = self._chain = (self.net, plain_chain(self.net))
+        out = None if chain[1] is None else call_plain_chain(chain[1], x)
+        return self.net(x) if out is None else out
 
 
 class FullPrecisionLinear(nn.Linear):

@@ -55,8 +55,10 @@ class GoalDirectedSkill(nn.Module):
         self.planner = planner
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor):
-        z_s = self.encoder.encode(observation)
-        z_g = self.encoder.encode(goal)
+        if observation.shape == goal.shape:  # one encoder call for both
+            z_s, z_g = self.encoder.encode(torch.stack([observation, goal])).unbind(0)
+        else:
+            z_s, z_g = self.encoder.encode(observation), self.encoder.encode(goal)
         if self.planner is not None:
             z_g = self.planner(z_s, z_g)
         return z_s, z_g, unit_direction(z_s, z_g)
