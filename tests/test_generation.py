@@ -185,7 +185,7 @@ def test_antmaze_needs_an_expert_and_writes_nothing(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_antmaze_generation_with_an_expert_file(tmp_path):
+def test_antmaze_generation_with_an_expert_file(tmp_path, monkeypatch):
     from torchrl_ebm.experts import load_ant_expert, make_sac_actor, save_ant_expert
 
     torch.manual_seed(0)
@@ -202,6 +202,15 @@ def test_antmaze_generation_with_an_expert_file(tmp_path):
 
     episodes = arrays["qpos"].reshape(2, 21, 15)
     assert meta["episodes_turned_over"] == np.mean([turned_over(ep).any() for ep in episodes])
+    # the count itself, with a detector that flags a known episode (a 20-step random ant rarely turns over)
+    import torchrl_ebm.data.generation.generate as generation
+
+    first_start = arrays["qpos"][0, :2]
+    monkeypatch.setattr(generation, "turned_over", lambda qpos: np.full(len(qpos), np.allclose(qpos[0, :2], first_start)))
+    counted, _ = generate_dataset("antmaze-medium-stitch", tmp_path / "counted", num_episodes=2, episode_length=20,
+                                  workers=1, expert=path, progress=False)
+    assert json.loads(counted.with_suffix(".json").read_text())["episodes_turned_over"] == 0.5
+    monkeypatch.undo()
     # without noise the actions are the expert's own: the same file gives the same data, other weights other data
     kw = dict(num_episodes=1, episode_length=10, workers=1, noise=0.0, progress=False)
     a = read_ogbench_file(generate_dataset("antmaze-medium-stitch", tmp_path / "a", expert=path, **kw)[0])
