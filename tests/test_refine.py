@@ -76,3 +76,15 @@ def test_nan_gradient_raises():
         refine(lambda x: (x.abs() + x).sqrt().sum(-1), torch.tensor([[1.0], [5.0]]), steps=3, step_size=2.0)
     with pytest.raises(ValueError, match="steps"):
         refine(lambda x: x.sum(-1), torch.zeros(1, 1), steps=-1, step_size=0.1)
+
+
+def test_unrecorded_refinement_keeps_only_the_final_iterate():
+    target = torch.tensor([[1.0, -2.0], [0.5, 0.0]])
+    fn = lambda x: 0.5 * ((x - target) ** 2).sum(-1)  # noqa: E731
+    full = refine(fn, torch.zeros(2, 2), steps=3, step_size=0.5)
+    last = refine(fn, torch.zeros(2, 2), steps=3, step_size=0.5, record=False)
+    torch.testing.assert_close(last.final, full.final, rtol=0, atol=0)
+    assert last.iterates.shape == (1, 2, 2) and last.energies.shape == (0, 2) and last.grad_norms.shape == (0, 2)
+    assert refine(fn, torch.zeros(2, 2), steps=0, step_size=0.5, record=False).final.abs().sum() == 0
+    with pytest.raises(RefinementError, match="NaN/inf.*1 candidate.*row 1"):
+        refine(lambda x: (x.sqrt()).sum(-1), torch.tensor([[1.0], [-1.0]]), steps=2, step_size=0.1, record=False)

@@ -43,6 +43,7 @@ def refine(
     detach_between_steps: bool = False,
     generator: torch.Generator | None = None,
     value_and_grad: Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]] | None = None,
+    record: bool = True,
 ) -> RefinementResult:
     """Refine candidates ``x`` by gradient descent on ``energy_fn``: ``x <- x' - alpha * grad E(x')``.
 
@@ -69,9 +70,13 @@ def refine(
             analytically (e.g. :func:`~torchrl_ebm.modules.composed_energy_and_grad`); it replaces
             autograd's gradient, so training through the refinement is first order in the
             parameters instead of a double backward, and planning builds no graph at all.
+        record: keep every iterate, energy and gradient norm (``False``, for planning: the result
+            holds the final iterate only, ``iterates [1, B, d]`` and empty ``energies`` /
+            ``grad_norms``, and the NaN/inf check is on that iterate: a bad gradient makes it, and
+            every later one, non-finite).
 
     Returns:
-        :class:`RefinementResult` with all iterates.
+        :class:`RefinementResult` with all iterates (``record=False``: the last).
 
     Raises:
         RefinementError: if a gradient is NaN or inf.
@@ -106,10 +111,18 @@ def refine(
             x = x - step_size * grad
             if not create_graph:
                 x = x.detach()
-            iterates.append(x)
-            energies.append(energy if create_graph else energy.detach())
-            grad_norms.append(grad.detach().norm(dim=-1))
+            if record:
+                iterates.append(x)
+                energies.append(energy if create_graph else energy.detach())
+                grad_norms.append(grad.detach().norm(dim=-1))
     empty = x0.new_zeros(0, x0.shape[0])
+    if not record:
+        if steps and not bool(torch.isfinite(x).all()):
+            bad = (~torch.isfinite(x)).any(-1).nonzero().flatten()
+            raise RefinementError(
+                f"refinement: the energy gradient is NaN/inf for {bad.numel()} candidate(s) (first: row "
+                f"{int(bad[0])}); lower the step size or check the inputs")
+        return RefinementResult(iterates=x.unsqueeze(0), energies=empty, grad_norms=empty)
     norms = torch.stack(grad_norms) if grad_norms else empty
     _check_finite(norms)
     return RefinementResult(

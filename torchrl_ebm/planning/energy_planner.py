@@ -47,7 +47,7 @@ class LatentPlanner(nn.Module):
         with parametrize.cached():
             result = refine(lambda x: composed_energy(self.energy, z_t2, x, z_g2), z_t2,
                             steps=self.steps if steps is None else steps, step_size=self.step_size,
-                            value_and_grad=composed_value_and_grad(self.energy, z_t2, z_g2))
+                            value_and_grad=composed_value_and_grad(self.energy, z_t2, z_g2), record=False)
         return result.final.reshape(shape)
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor):
