@@ -150,12 +150,14 @@ def test_unknown_actor_loss_is_refused():
 
 def test_the_agent_trains_with_its_task_settings_and_stacks_seeds(small_navigate, compose_cfg, data_dir, tmp_path):
     common = ["agent=gciql", "size=tiny", "train.steps=12", "train.val_interval=6", "train.val_batches=1",
-              "eval.episodes_per_task=1", "eval.max_episode_steps=5", "logger.backend=", f"data.data_dir={data_dir}",
+              "eval.episodes_per_task=1", "eval.max_episode_steps=5", f"data.data_dir={data_dir}",
               f"data.cache_dir={tmp_path / 'cache'}", "data.generate_if_missing=false"]
     single = train(compose_cfg("train", [*common, "seed=1"]), tmp_path / "one", progress=False)
     assert set(single["final"]) == {"gciql"}
     assert single["task_settings"] == {"loss.alpha": 0.003}  # OGBench's pointmaze alpha
     assert single["config"]["agent"]["loss"]["alpha"] == 0.003
+    # the logged hyperparameters are the agent as trained, not the composed config before the task's settings
+    assert "'alpha': 0.003" in (tmp_path / "one" / "logs" / "texts" / "hparams0.txt").read_text()
     model = load_agent(tmp_path / "one" / "gciql_model.pt")
     assert model.actor_loss.alpha.item() == pytest.approx(0.003)
     train(compose_cfg("train", [*common, "seeds=[0,1]", "train.val_interval=0"]), tmp_path / "stack", progress=False)

@@ -29,8 +29,11 @@ def make_mlp(
 
     torchrl's ``MLP`` orders a hidden layer as ``Linear -> norm -> activation``; passing the
     activation as ``norm_class`` and LayerNorm as ``activation_class`` yields OGBench's
-    ``Dense -> GELU -> LayerNorm`` exactly (``jaxrl_m``'s ``LayerNormMLP``). Weights are
+    ``Dense -> GELU -> LayerNorm`` order (``jaxrl_m``'s ``LayerNormMLP``). Weights are
     Xavier-uniform, biases zero (OGBench's ``variance_scaling(1, fan_avg, uniform)``).
+    One deliberate difference: ``"gelu"`` is torch's exact (erf) GELU, while flax's ``nn.gelu``
+    defaults to the tanh approximation; the two differ by less than 5e-4 anywhere, and on our CPUs
+    the exact one is the faster at training sizes.
 
     Args:
         in_features: input size.

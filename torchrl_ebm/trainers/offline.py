@@ -217,7 +217,10 @@ class OfflineTrainer:
         if not self.cfg.logger.backend:
             return None
         logger = get_logger(self.cfg.logger.backend, logger_name=str(run_dir), experiment_name="logs")
-        logger.log_hparams(OmegaConf.to_container(self.cfg, resolve=True))
+        # the agent as trained (OGBench's per-task settings merged in), as results.json records it; the
+        # run's config.yaml keeps the composed config (what a finished pipeline stage is compared with)
+        logger.log_hparams({**OmegaConf.to_container(self.cfg, resolve=True),
+                            "agent": OmegaConf.to_container(self.agent_cfg, resolve=True)})
         return logger
 
     def _start(self) -> None:
