@@ -74,6 +74,12 @@ def test_hilp_policy_skill_is_normalised_latent_direction():
         torch.testing.assert_close(out["skill"], expected / expected.norm(dim=-1, keepdim=True))
         torch.testing.assert_close(out["action"], out["loc"])  # deterministic = mean
         torch.testing.assert_close(out["latent"], enc.encode(td["observation"]))
+        # one goal for every observation (shapes differ: the two are encoded apart)
+        from torchrl_ebm.planning import GoalDirectedSkill
+
+        z_s, z_g, skill = GoalDirectedSkill(enc)(td["observation"], td["goal"][:1])
+        torch.testing.assert_close(z_g, enc.encode(td["goal"][:1]))
+        torch.testing.assert_close(skill, unit_direction(z_s, z_g.expand_as(z_s)))
 
 
 def test_latent_maze_correlation_of_an_ideal_encoder():
