@@ -28,14 +28,15 @@ def test_hand_computed_value_with_a_zero_mean():
     out = loss(TensorDict(observation=torch.zeros(1, 2), actor_goal=torch.zeros(1, 2), action=a, batch_size=[1]))
     # -log N(a; 0, I) = ||a||^2 / 2 + log(2 pi) for a 2-D action
     assert out["loss_actor"].item() == pytest.approx(0.5 * 1.25 + math.log(2 * math.pi), rel=1e-6)
-    assert out["actor/mse"].item() == pytest.approx(1.25, rel=1e-6) and out["actor/std"].item() == 1.0
+    assert out["actor/mse"].item() == pytest.approx(1.25 / 2, rel=1e-6) and out["actor/std"].item() == 1.0  # per dim
 
 
 def test_with_unit_std_the_loss_is_half_the_squared_error_plus_a_constant():
     torch.manual_seed(1)
     loss = GoalConditionedBCLoss(make_goal_actor(3, 3, 2, num_cells=(16, 16)))
     out = loss(_batch(32, ob=3))
-    assert out["loss_actor"].item() == pytest.approx(0.5 * out["actor/mse"].item() + math.log(2 * math.pi), rel=1e-5)
+    # (actor/mse is per action dimension, as OGBench logs it: 2 dims)
+    assert out["loss_actor"].item() == pytest.approx(0.5 * 2 * out["actor/mse"].item() + math.log(2 * math.pi), rel=1e-5)
 
 
 def test_keys_gradients_and_the_goal_it_reads():

@@ -61,7 +61,7 @@ def test_advantages_are_hiqls():
         z = agent.goal_rep(td["observation"], td["high_actor_target"])
         mean = agent.high_actor.get_dist(TensorDict(observation=td["observation"], goal=td["actor_goal"],
                                                     batch_size=[12])).mean
-    assert out["high_actor/mse"].item() == pytest.approx(((mean - z) ** 2).sum(-1).mean().item(), rel=1e-5)
+    assert out["high_actor/mse"].item() == pytest.approx(((mean - z) ** 2).mean().item(), rel=1e-5)
 
 
 @pytest.mark.parametrize("rep_grad", [False, True])

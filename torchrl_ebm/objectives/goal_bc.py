@@ -25,7 +25,8 @@ class GoalConditionedBCLoss(LossModule):
 
     Reads ``observation``, ``action`` and ``actor_goal`` (handed to the actor under its ``goal``
     key; rename any of them with :meth:`set_keys`). Returns ``loss_actor`` and detached
-    diagnostics ``actor/log_prob``, ``actor/mse`` (of the mean action) and ``actor/std``.
+    diagnostics ``actor/log_prob``, ``actor/mse`` (of the mean action, per action dimension as OGBench
+    logs it) and ``actor/std``.
 
     Examples:
         >>> from torchrl_ebm.modules import make_goal_actor
@@ -78,7 +79,7 @@ class GoalConditionedBCLoss(LossModule):
         return {
             "loss_actor": -(log_prob if weight is None else weight * log_prob).mean(),
             "actor/log_prob": log_prob.detach().mean(),
-            "actor/mse": ((mean.detach() - action) ** 2).sum(-1).mean(),
+            "actor/mse": ((mean.detach() - action) ** 2).mean(),  # OGBench: mean over rows and action dims
             "actor/std": dist.base_dist.scale.detach().mean() if hasattr(dist, "base_dist")
             else torch.tensor(float("nan")),
         }

@@ -96,7 +96,7 @@ class GoalConditionedDDPGBCLoss(GoalConditionedBCLoss):
         return TensorDict({
             "loss_actor": q_loss + bc_loss,
             "actor/log_prob": log_prob.detach().mean(),
-            "actor/mse": ((dist.mean.detach() - action) ** 2).sum(-1).mean(),
+            "actor/mse": ((dist.mean.detach() - action) ** 2).mean(),  # OGBench: mean over rows and action dims
             "actor/std": dist.base_dist.scale.detach().mean(),
             "actor/q_loss": q_loss.detach(), "actor/bc_loss": bc_loss.detach(),
             "actor/q_mean": q.detach().mean(), "actor/q_abs_mean": q.detach().abs().mean(),
