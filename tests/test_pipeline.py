@@ -94,6 +94,28 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
     assert (run / "ebm" / "ebm_model.pt").stat().st_mtime_ns == mtime
     assert again["wall_seconds"]["hilp"] < 1.0 and again["wall_seconds"]["ebm"] < 1.0
     assert saved["size"] == "tiny" and saved["config"]["hilp"]["train"]["steps"] == 20
+    # publish_dir: the finished run's small files are copied to the committed-results folder ...
+    common = [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}", f"publish_dir={tmp_path / 'pub'}"]
+    run_pipeline(compose_cfg("pipeline_smoke", common), run, compose_stage=compose_train, progress=False)
+    pub = tmp_path / "pub" / "pointmaze-medium-navigate" / "tiny" / "seed0"
+    assert sorted(p.relative_to(pub).as_posix() for p in pub.rglob("*") if p.is_file()) == \
+        ["ebm/results.json", "hilp/results.json", "report.md", "results.json"]
+    assert json.loads((pub / "results.json").read_text())["evaluation"] == saved["evaluation"]
+    # ... and a run already published with these settings is not redone, in any run folder (another machine)
+    fresh = tmp_path / "fresh"
+    assert run_pipeline(compose_cfg("pipeline_smoke", common), fresh, compose_stage=compose_train,
+                        progress=False)["evaluation"] == saved["evaluation"]
+    assert not (fresh / "hilp").exists()
+    with pytest.raises(OGBenchInputError, match=r"other settings.*size\.batch_size: 64 != 32"):
+        run_pipeline(compose_cfg("pipeline_smoke", [*common, "size.batch_size=32"]), fresh,
+                     compose_stage=compose_train, progress=False)
+    # another agent of the same task and seed joins the published summary (the published methods are kept)
+    joined = run_pipeline(compose_cfg("pipeline_smoke", [*common, "agent=gcbc"]), fresh, compose_stage=compose_train,
+                          progress=False)
+    assert set(joined["evaluation"]) == {"gcbc"} and not (fresh / "hilp").exists()
+    published = json.loads((pub / "results.json").read_text())
+    assert set(published["evaluation"]) == {"gcbc", "ebm", "hilp", "hilp_plan"} and (pub / "gcbc" / "results.json").exists()
+    assert published["stages"] == ["hilp", "ebm", "gcbc"] and published["latent_maze_spearman"] == saved["latent_maze_spearman"]
     # a baseline in the same folder (pipeline.py agent=gcbc): its own stage, and every method in the summary
     gcbc_cfg = compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}",
                                               "agent=gcbc"])

@@ -19,6 +19,9 @@ device: cpu               # cpu | cuda (every stage)
 threads: null             # torch threads (null: torch's default)
 data_dir: null
 cache_dir: null
+publish_dir: null         # a folder of committed results (e.g. results/pipeline): a finished run's summary, report and
+                          # stage results.json go to <publish_dir>/<task>/<size>/seed<seed>/, and a run whose every
+                          # stage is there with these settings is not redone (docs/sweeps.md)
 data_seed: 0              # seed of a generated dataset (a property of the task, not of the run's seed)
 # Per-stage train.yaml overrides, applied after the run's task/seed/size: the pipeline's own defaults
 # (HILP trains size.pipeline_hilp_steps, cpu: 30k, to fit the 45-minute budget), then yours, which win:

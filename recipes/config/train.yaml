@@ -20,6 +20,10 @@ device: cpu               # cpu | cuda
 threads: null             # torch threads (null: torch's default, or cores / parallel jobs under a hydra launcher;
                           # set 1 when another job shares a 2-core machine)
 
+publish_dir: null         # a folder of committed results (e.g. results): a finished run's results.json is copied to
+                          # <publish_dir>/<agent>/<task>/<size>/seed<s>/, and a run whose every seed is there with
+                          # these settings is not redone (docs/sweeps.md)
+
 data:
   data_dir: null            # .npz folder (default ~/.ogbench/data or $OGBENCH_DATA_DIR)
   cache_dir: null           # memmap cache (default ~/.cache/torchrl/ogbench)

@@ -20,6 +20,7 @@ from torchrl_ebm.evaluation import evaluate_goal_policy
 from torchrl_ebm.objectives import SeedStack
 from torchrl_ebm.tasks import get_task
 from torchrl_ebm.trainers.checks import check_agent_config, check_run_config
+from torchrl_ebm.trainers.publish import check_published, copy_published, read_json
 from torchrl_ebm.trainers.runtime import autocast, log_metrics, MetricMeans, resolve_device, seed_everything
 
 _RNG = GlobalRNGState()
@@ -280,22 +281,64 @@ class OfflineTrainer:
         return evaluate_agent(agent, data, episodes_per_task=int(ec.episodes_per_task), seed=seed,
                               max_episode_steps=ec.max_episode_steps, progress=progress)
 
+    def _recorded_config(self, seed: int) -> dict:
+        """The config results.json records: the run's, with this seed and the agent as trained."""
+        return {**OmegaConf.to_container(self.cfg, resolve=True), "seed": seed,
+                "agent": OmegaConf.to_container(self.agent_cfg, resolve=True)}
+
+    def _published_path(self, seed: int) -> Path:
+        size = self.cfg.get("size", {}).get("name") or "nosize"
+        return Path(self.cfg.publish_dir) / self.agent_cls.name / self.task.name / size / f"seed{seed}" / "results.json"
+
+    def _published(self) -> dict | None:
+        """The published results of every seed of this run when ``publish_dir`` holds them all (trained with
+        these settings, else an error naming what differs), or None (then the run trains)."""
+        if not self.cfg.get("publish_dir"):
+            return None
+        seeds = [self.cfg.seed] if self.seeds is None else list(self.seeds)
+        found = {s: read_json(self._published_path(s)) for s in seeds}
+        if any(r is None for r in found.values()):
+            return None
+        for s, rec in found.items():
+            check_published(self._published_path(s), self._recorded_config(s), rec.get("config", {}),
+                            tuple(self.agent_cls.requires))
+        print(f"{self.agent_cls.name} {self.task.name} seed(s) {seeds}: published in {self.cfg.publish_dir} "
+              f"with these settings; not redone")
+        return found[self.cfg.seed] if self.seeds is None else found
+
+    def _publish(self, out: dict) -> None:
+        if not self.cfg.get("publish_dir"):
+            return
+        runs = {self.cfg.seed: self.run_dir} if self.seeds is None else {s: self.run_dir / f"seed{s}" for s in out}
+        for s, run in runs.items():
+            (dst,) = copy_published({"results.json": run / "results.json"}, self._published_path(s).parent)
+            print(f"published {dst}")
+
     def _results(self, agent: Agent, run_dir: Path, seed: int, step: int, final: dict, **extra) -> dict:
         results = {
             "task": self.task.name, "agent": agent.name, "method": agent.name, "seed": seed,
             "size": self.cfg.get("size", {}).get("name"), "steps": step, "batch_size": int(self.cfg.train.batch_size),
             **agent.extra_results(), **extra, "requires": self.required, "checkpoint": str(model_file(run_dir, agent.name)),
             "task_settings": self.task_settings, "threads": torch.get_num_threads(), "final": final,
-            "config": {**OmegaConf.to_container(self.cfg, resolve=True), "seed": seed,
-                       "agent": OmegaConf.to_container(self.agent_cfg, resolve=True)},  # the agent as trained
+            "config": self._recorded_config(seed),  # the agent as trained
         }
         atomic_write_text(run_dir / "results.json", json.dumps(results, indent=2))
         return results
 
     # --- one seed ------------------------------------------------------------------------
     def train(self) -> dict:
-        """Trains (or resumes) the run; returns its results (``{"stopped_at": step}`` after ``stop_after``)."""
-        return self._train_one() if self.seeds is None else self._train_stack()
+        """Trains (or resumes) the run; returns its results (``{"stopped_at": step}`` after ``stop_after``).
+
+        With ``publish_dir``: a run whose every seed is published there (trained with these settings) is
+        not redone (its published results are returned), and a finished run's results.json files are
+        copied there (:mod:`torchrl_ebm.trainers.publish`)."""
+        published = self._published()
+        if published is not None:
+            return published
+        out = self._train_one() if self.seeds is None else self._train_stack()
+        if "stopped_at" not in out:
+            self._publish(out)
+        return out
 
     def _train_one(self) -> dict:
         cfg, device = self.cfg, self.device

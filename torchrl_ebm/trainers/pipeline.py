@@ -18,6 +18,7 @@ from torchrl_ebm.envs import make_ogbench_env
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.tasks import get_task
 from torchrl_ebm.trainers.offline import model_file, train
+from torchrl_ebm.trainers.publish import check_published, copy_published, read_json
 
 __all__ = ["run_pipeline", "agent_chain", "write_report", "task_stage_defaults"]
 
@@ -169,6 +170,20 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     chain = agent_chain(final)
     walls = {}
 
+    stage_overrides = {}
+    for stage in chain:  # each stage's training config (the models it requires: the earlier stages' files)
+        requires = [f"agent.{field}={model_file(run_dir / needed, needed)}"
+                    for field, needed in get_agent(stage).requires.items()]
+        stage_overrides[stage] = (_common(cfg) + [f"agent={stage}", "eval.interval=0"] + requires
+                                  + list((cfg.get("stage_defaults") or {}).get(stage, []))
+                                  + task_stage_defaults(cfg, stage) + list((cfg.overrides or {}).get(stage, [])))
+    stage_cfgs = {stage: compose_stage(o) for stage, o in stage_overrides.items()}
+    publish = Path(cfg.publish_dir) / task.name / cfg.size.name / f"seed{cfg.seed}" if cfg.get("publish_dir") else None
+    if publish is not None:
+        done = _published_summary(publish, chain, stage_cfgs)
+        if done is not None:
+            return done
+
     start = time.perf_counter()
     generated = not all(p.exists() for p in dataset_paths(task, cfg.data_dir))
     if generated:
@@ -177,15 +192,9 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
                          episode_length=gen.get("episode_length"), expert=gen.get("expert"), progress=progress)
     walls["dataset"] = time.perf_counter() - start
 
-    stages, stage_cfgs, stage_results = {}, {}, {}
+    stages, stage_results = {}, {}
     for i, stage in enumerate(chain):
-        stage_dir, start = run_dir / stage, time.perf_counter()
-        requires = [f"agent.{field}={model_file(stages[needed], needed)}"
-                    for field, needed in get_agent(stage).requires.items()]
-        overrides = (_common(cfg) + [f"agent={stage}", "eval.interval=0"] + requires
-                     + list((cfg.get("stage_defaults") or {}).get(stage, [])) + task_stage_defaults(cfg, stage)
-                     + list((cfg.overrides or {}).get(stage, [])))
-        stage_cfg = compose_stage(overrides)
+        stage_dir, start, stage_cfg = run_dir / stage, time.perf_counter(), stage_cfgs[stage]
         if not model_file(stage_dir, stage).exists() or not (stage_dir / "results.json").exists():
             for later in chain[i + 1:]:
                 if (run_dir / later / "results.json").exists():
@@ -195,7 +204,7 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
             train(stage_cfg, stage_dir, progress=progress)
         else:
             _check_finished_stage(stage_dir, stage_cfg)
-        stages[stage], stage_cfgs[stage] = stage_dir, stage_cfg
+        stages[stage] = stage_dir
         stage_results[stage] = json.loads((stage_dir / "results.json").read_text())
         walls[stage] = time.perf_counter() - start
 
@@ -236,4 +245,39 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     }
     atomic_write_text(run_dir / "results.json", json.dumps(results, indent=2))
     write_report(run_dir, results)
+    if publish is not None:
+        _publish(run_dir, publish, results, [*chain, *others])
     return results
+
+
+def _published_summary(publish: Path, chain: list[str], stage_cfgs: dict[str, DictConfig]) -> dict | None:
+    """The published summary when ``publish`` holds every stage of ``chain`` trained with these configs
+    (an error naming what differs when one was trained with others), else None."""
+    summary = read_json(publish / "results.json")
+    if summary is None or not all(stage in summary.get("config", {}) and (publish / stage / "results.json").is_file()
+                                  for stage in chain):
+        return None
+    for stage in chain:
+        check_published(publish / stage / "results.json", OmegaConf.to_container(stage_cfgs[stage], resolve=True),
+                        summary["config"][stage], tuple(get_agent(stage).requires))
+    print(f"{summary.get('task')} seed {summary.get('seed')}: stages {chain} published in {publish} with these "
+          f"settings; not redone")
+    return summary
+
+
+def _publish(run_dir: Path, publish: Path, results: dict, stages: list[str]) -> None:
+    """Copies the run's stage results and report into ``publish`` and writes its summary there, merged over a
+    summary already published for this task and seed (its other agents' methods, configs and extras kept)."""
+    merged = json.loads(json.dumps(results))
+    old = read_json(publish / "results.json")
+    if old is not None:
+        for key in ("evaluation", "config", "other_stages"):
+            merged[key] = {**old.get(key, {}), **merged.get(key, {})}
+        for key, value in old.items():
+            if merged.get(key) is None:
+                merged[key] = value
+        merged["stages"] = list(dict.fromkeys([*old.get("stages", []), *merged["stages"]]))
+    copy_published({"report.md": run_dir / "report.md",
+                    **{f"{stage}/results.json": run_dir / stage / "results.json" for stage in stages}}, publish)
+    atomic_write_text(publish / "results.json", json.dumps(merged, indent=2))
+    print(f"published {publish}")

@@ -1,0 +1,98 @@
+"""Committed results: a folder of small result files kept with the code (``results/``) that sweeps continue from.
+
+A run's folder under ``outputs/`` holds checkpoints and models and lives on one machine; what a results
+table needs is each run's ``results.json``. With ``publish_dir`` set, ``recipes/train.py`` and
+``recipes/pipeline.py`` copy a finished run's small files there, and skip a run already there that was
+trained with the same settings, so a sweep interrupted on one machine continues on another from what
+was committed, and a run that was never finished is the only one redone.
+"""
+from __future__ import annotations
+
+import copy
+import json
+import shutil
+from pathlib import Path
+
+from torchrl_ebm.errors import OGBenchInputError
+
+__all__ = ["comparable_config", "config_differences", "check_published", "copy_published", "read_json"]
+
+# fields that do not change a run's results: where its files are, how many threads it used, how it logs,
+# whether it resumed, and whether it was one run or a seed of a vmapped stack (the same numbers: tested)
+_MACHINE_FIELDS = ("data.data_dir", "data.cache_dir", "threads", "logger", "train.resume", "train.stop_after",
+                   "seeds", "publish_dir")
+
+
+def comparable_config(config: dict, requires: tuple[str, ...] = ()) -> dict:
+    """``config`` less the fields that do not change a run's results (folders, threads, logger, resume,
+    seed stacking, ``publish_dir``) and less the paths of the models it builds on (``agent.<field>`` for
+    each required model: the path differs between machines; the model's sha256 is in results.json).
+
+    Examples:
+        >>> comparable_config({"seed": 0, "threads": 1, "data": {"data_dir": "/x", "generate_if_missing": True},
+        ...                    "agent": {"hilp_checkpoint": "/x/hilp_model.pt", "steps": 3}}, ("hilp_checkpoint",))
+        {'seed': 0, 'data': {'generate_if_missing': True}, 'agent': {'steps': 3}}
+    """
+    out = copy.deepcopy(config)
+    for dotted in _MACHINE_FIELDS + tuple(f"agent.{f}" for f in requires):
+        *head, last = dotted.split(".")
+        parent = out
+        for key in head:
+            parent = parent.get(key) if isinstance(parent, dict) else None
+        if isinstance(parent, dict):
+            parent.pop(last, None)
+    return out
+
+
+def config_differences(a, b, prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two nested dicts (``"x: 1 != 2"``), in key order.
+
+    Examples:
+        >>> config_differences({"a": 1, "b": {"c": 2}}, {"a": 1, "b": {"c": 3}, "d": 4})
+        ['b.c: 2 != 3', 'd: (absent) != 4']
+    """
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for key in sorted(set(a) | set(b), key=str):
+            name = f"{prefix}{key}"
+            if key not in a or key not in b:
+                out.append(f"{name}: {a.get(key, '(absent)')} != {b.get(key, '(absent)')}")
+            else:
+                out += config_differences(a[key], b[key], name + ".")
+        return out
+    return [] if a == b else [f"{prefix[:-1] if prefix.endswith('.') else prefix}: {a} != {b}"]
+
+
+def check_published(path: Path, now: dict, recorded: dict, requires: tuple[str, ...] = ()) -> None:
+    """Raises :class:`~torchrl_ebm.errors.OGBenchInputError` when the run published at ``path`` was
+    trained with other settings than ``now`` (both compared by :func:`comparable_config`)."""
+    diff = config_differences(comparable_config(recorded, requires), comparable_config(now, requires))
+    if diff:
+        shown = "; ".join(diff[:5]) + (f"; and {len(diff) - 5} more" if len(diff) > 5 else "")
+        raise OGBenchInputError(
+            f"{path} holds a published run of this task and seed trained with other settings (published != now: "
+            f"{shown}); use another publish_dir, or delete that file to redo the run")
+
+
+def copy_published(files: dict[str, Path], dst_dir: Path) -> list[Path]:
+    """Copies ``{relative name: source file}`` into ``dst_dir`` (each through a temporary file and a
+    rename: an interrupted copy leaves no half-written ``results.json``); returns the written paths."""
+    written = []
+    for name, src in files.items():
+        dst = dst_dir / name
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        tmp = dst.with_name(dst.name + ".tmp")
+        shutil.copyfile(src, tmp)
+        tmp.replace(dst)
+        written.append(dst)
+    return written
+
+
+def read_json(path: Path) -> dict | None:
+    """The JSON object in ``path``, or None when there is no such file; a corrupt one is an error naming it."""
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise OGBenchInputError(f"{path} is not valid JSON ({err}); restore it from git or delete it") from err
