@@ -29,7 +29,7 @@ def main(cfg: DictConfig) -> None:
     results = run_pipeline(cfg, run_dir, compose_stage=lambda overrides: compose("train", overrides=overrides))
     ev = results["evaluation"]
     print(json.dumps({m: {"per_task": ev[m]["per_task"], "overall": ev[m]["overall"]} for m in ev}, indent=2))
-    print(f"report: {run_dir / 'report.md'}")
+    print(f"report: {Path(results.get('published_from', run_dir)) / 'report.md'}")
 
 
 if __name__ == "__main__":

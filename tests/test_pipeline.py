@@ -106,6 +106,8 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
     assert run_pipeline(compose_cfg("pipeline_smoke", common), fresh, compose_stage=compose_train,
                         progress=False)["evaluation"] == saved["evaluation"]
     assert not (fresh / "hilp").exists()
+    assert run_pipeline(compose_cfg("pipeline_smoke", common), fresh, compose_stage=compose_train,
+                        progress=False)["published_from"] == str(pub)
     with pytest.raises(OGBenchInputError, match=r"other settings.*size\.batch_size: 64 != 32"):
         run_pipeline(compose_cfg("pipeline_smoke", [*common, "size.batch_size=32"]), fresh,
                      compose_stage=compose_train, progress=False)

@@ -262,7 +262,7 @@ def _published_summary(publish: Path, chain: list[str], stage_cfgs: dict[str, Di
                         summary["config"][stage], tuple(get_agent(stage).requires))
     print(f"{summary.get('task')} seed {summary.get('seed')}: stages {chain} published in {publish} with these "
           f"settings; not redone")
-    return summary
+    return {**summary, "published_from": str(publish)}
 
 
 def _publish(run_dir: Path, publish: Path, results: dict, stages: list[str]) -> None:
