@@ -133,6 +133,9 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
                                                         f"cache_dir={tmp_path / 'cache'}", "agent=ebm_paper"]),
                          run, compose_stage=compose_train, progress=False)
     assert paper["stages"] == ["hilp", "ebm_paper"] and {"ebm", "ebm_paper", "gcbc"} <= set(paper["evaluation"])
+    # the two energy models' own planner settings and basins, apart (the top level holds this run's)
+    assert paper["stage_extras"]["ebm"]["planner"] == saved["planner"] and paper["planner"] == \
+        paper["stage_extras"]["ebm_paper"]["planner"] and "latent_maze_correlation" in paper["stage_extras"]["hilp"]
     paper_stage = json.loads((run / "ebm_paper" / "results.json").read_text())
     assert paper_stage["relabel"] is None and paper_stage["requires"]["hilp_checkpoint"]["sha256"] == \
         json.loads((run / "ebm" / "results.json").read_text())["requires"]["hilp_checkpoint"]["sha256"]

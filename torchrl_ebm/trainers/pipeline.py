@@ -212,10 +212,13 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     figures = _figures(cfg, run_dir, stages)
     walls["figures"] = time.perf_counter() - start
 
-    evaluation, extras = {}, {}
+    evaluation, extras, stage_extras = {}, {}, {}
     for stage in chain:  # a later stage's evaluation of a method (same episodes) wins
         for key, value in stage_results[stage]["final"].items():
-            (evaluation if isinstance(value, dict) and "per_task" in value else extras)[key] = value
+            is_eval = isinstance(value, dict) and "per_task" in value
+            (evaluation if is_eval else extras)[key] = value
+            if not is_eval:
+                stage_extras.setdefault(stage, {})[key] = value
     # other agents' finished stages in this folder (a run of pipeline.py agent=<other>, same task and
     # seed): their methods join the summary, so one folder per task and seed holds every agent
     others, stale = {}, {}
@@ -233,11 +236,17 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
             continue
         others[stage] = str(path.relative_to(run_dir))
         for key, value in res.get("final", {}).items():  # their extras too (HILP's Spearman, the basin, ...)
-            (evaluation if isinstance(value, dict) and "per_task" in value else extras).setdefault(key, value)
+            is_eval = isinstance(value, dict) and "per_task" in value
+            (evaluation if is_eval else extras).setdefault(key, value)
+            if not is_eval:
+                stage_extras.setdefault(stage, {})[key] = value
     corr = extras.get("latent_maze_correlation")
     results = {
         "task": task.name, "seed": cfg.seed, "size": cfg.size.name, "agent": final, "stages": chain,
         "other_stages": others, "stale_stages": stale, "evaluation": evaluation, **extras, "latent_maze_spearman": corr["spearman"] if corr else None,
+        # each stage's own extras: the top-level ones are this run's chain's (an energy model's planner and
+        # basin there are the final agent's when two energy models share the folder)
+        "stage_extras": stage_extras,
         "wall_seconds": walls, "dataset_generated": generated, "figures": figures,
         "artifacts": {stage: str(model_file(stages[stage], stage)) for stage in chain},
         "config": {"pipeline": OmegaConf.to_container(cfg, resolve=True),
@@ -271,7 +280,7 @@ def _publish(run_dir: Path, publish: Path, results: dict, stages: list[str]) -> 
     merged = json.loads(json.dumps(results))
     old = read_json(publish / "results.json")
     if old is not None:
-        for key in ("evaluation", "config", "other_stages"):
+        for key in ("evaluation", "config", "other_stages", "stage_extras"):
             merged[key] = {**old.get(key, {}), **merged.get(key, {})}
         for key, value in old.items():
             if merged.get(key) is None:
