@@ -99,7 +99,7 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
     run_pipeline(compose_cfg("pipeline_smoke", common), run, compose_stage=compose_train, progress=False)
     pub = tmp_path / "pub" / "pointmaze-medium-navigate" / "tiny" / "seed0"
     assert sorted(p.relative_to(pub).as_posix() for p in pub.rglob("*") if p.is_file()) == \
-        ["ebm/results.json", "hilp/results.json", "report.md", "results.json"]
+        ["ebm/config.yaml", "ebm/results.json", "hilp/config.yaml", "hilp/results.json", "report.md", "results.json"]
     assert json.loads((pub / "results.json").read_text())["evaluation"] == saved["evaluation"]
     # ... and a run already published with these settings is not redone, in any run folder (another machine)
     fresh = tmp_path / "fresh"
@@ -108,16 +108,25 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
     assert not (fresh / "hilp").exists()
     assert run_pipeline(compose_cfg("pipeline_smoke", common), fresh, compose_stage=compose_train,
                         progress=False)["published_from"] == str(pub)
-    with pytest.raises(OGBenchInputError, match=r"other settings.*size\.batch_size: 64 != 32"):
+    with pytest.raises(OGBenchInputError, match=r"other settings.*train\.batch_size: 64 != 32"):
         run_pipeline(compose_cfg("pipeline_smoke", [*common, "size.batch_size=32"]), fresh,
                      compose_stage=compose_train, progress=False)
+    # a published stage is checked also when another is missing (it would be overwritten otherwise)
+    (pub / "ebm" / "results.json").rename(pub / "ebm.json")
+    with pytest.raises(OGBenchInputError, match=r"hilp/results.json.*other settings.*train\.batch_size"):
+        run_pipeline(compose_cfg("pipeline_smoke", [*common, "size.batch_size=32"]), fresh,
+                     compose_stage=compose_train, progress=False)
+    (pub / "ebm.json").rename(pub / "ebm" / "results.json")
     # another agent of the same task and seed joins the published summary (the published methods are kept)
     joined = run_pipeline(compose_cfg("pipeline_smoke", [*common, "agent=gcbc"]), fresh, compose_stage=compose_train,
                           progress=False)
     assert set(joined["evaluation"]) == {"gcbc"} and not (fresh / "hilp").exists()
     published = json.loads((pub / "results.json").read_text())
     assert set(published["evaluation"]) == {"gcbc", "ebm", "hilp", "hilp_plan"} and (pub / "gcbc" / "results.json").exists()
-    assert published["stages"] == ["hilp", "ebm", "gcbc"] and published["latent_maze_spearman"] == saved["latent_maze_spearman"]
+    assert published["stages"] == ["gcbc"] and set(published["other_stages"]) == {"hilp", "ebm"}
+    assert published["latent_maze_spearman"] == saved["latent_maze_spearman"] and set(published["config"]) >= {"hilp", "ebm", "gcbc"}
+    report = (pub / "report.md").read_text()  # written from the merged summary
+    assert "| GCBC |" in report and "| EBM planner |" in report and "not published" in report
     # a baseline in the same folder (pipeline.py agent=gcbc): its own stage, and every method in the summary
     gcbc_cfg = compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}",
                                               "agent=gcbc"])

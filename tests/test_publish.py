@@ -26,6 +26,8 @@ def test_a_published_training_run_is_not_redone(small_navigate, compose_cfg, dat
         train(compose_cfg("train", [*common, "seed=1", "train.steps=7"]), tmp_path / "c", progress=False)
     # a seed stack with one seed unpublished trains (both seeds) and publishes both; the stack of the
     # published seeds is then not redone
+    with pytest.raises(OGBenchInputError, match=r"seed1/results.json.*train\.steps: 6 != 7"):  # seed 2 is missing
+        train(compose_cfg("train", [*common, "seeds=[1,2]", "train.steps=7"]), tmp_path / "c", progress=False)
     stack = train(compose_cfg("train", [*common, "seeds=[1,2]"]), tmp_path / "d", progress=False)
     assert set(stack) == {1, 2} and (pub.parents[1] / "seed2" / "results.json").exists()
     assert train(compose_cfg("train", [*common, "seeds=[1,2]"]), tmp_path / "e", progress=False).keys() == {1, 2}

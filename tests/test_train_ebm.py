@@ -180,3 +180,16 @@ def test_training_time_evaluation_agrees_with_evaluating_the_saved_model(cfg, co
                                     cache_dir=str(tmp_path / "cache"), generate_if_missing=False)
     extras = agent.evaluation_extras(data, seed=c.seed)
     assert extras["basin"] == results["final"]["basin"] and extras["planner"] == results["final"]["planner"]
+
+
+def test_a_published_energy_model_is_reused_only_on_the_same_hilp_model(cfg, hilp_checkpoint, tmp_path):
+    pub = f"publish_dir={tmp_path / 'pub'}"
+    first = train(cfg(pub), tmp_path / "a", progress=False)
+    assert train(cfg(pub), tmp_path / "b", progress=False)["final"]["ebm"] == first["final"]["ebm"]
+    assert not (tmp_path / "b").exists()  # published with these settings, on this HILP model: not redone
+    other = tmp_path / "other_hilp.pt"
+    blob = torch.load(hilp_checkpoint, weights_only=False)
+    blob["step"] += 1  # another file (as a HILP model retrained elsewhere)
+    torch.save(blob, other)
+    with pytest.raises(OGBenchInputError, match="trained on another hilp model"):
+        train(cfg(pub, checkpoint=other), tmp_path / "c", progress=False)

@@ -20,7 +20,7 @@ from torchrl_ebm.evaluation import evaluate_goal_policy
 from torchrl_ebm.objectives import SeedStack
 from torchrl_ebm.tasks import get_task
 from torchrl_ebm.trainers.checks import check_agent_config, check_run_config
-from torchrl_ebm.trainers.publish import check_published, copy_published, read_json
+from torchrl_ebm.trainers.publish import check_published, code_version, copy_published, read_json
 from torchrl_ebm.trainers.runtime import autocast, log_metrics, MetricMeans, resolve_device, seed_everything
 
 _RNG = GlobalRNGState()
@@ -297,13 +297,21 @@ class OfflineTrainer:
             return None
         seeds = [self.cfg.seed] if self.seeds is None else list(self.seeds)
         found = {s: read_json(self._published_path(s)) for s in seeds}
+        for s, rec in found.items():  # every published seed is checked, also when others are missing
+            if rec is None:
+                continue
+            path = self._published_path(s)
+            check_published(path, self._recorded_config(s), rec.get("config", {}), tuple(self.agent_cls.requires))
+            for field, info in self.required.items():  # the model it builds on: the same file content
+                if (rec.get("requires") or {}).get(field, {}).get("sha256") != info["sha256"]:
+                    raise OGBenchInputError(
+                        f"{path} was trained on another {info['agent']} model than agent.{field}={info['path']} "
+                        f"(sha256 differs); use another publish_dir, or delete that file to redo the run")
         if any(r is None for r in found.values()):
-            return None
-        for s, rec in found.items():
-            check_published(self._published_path(s), self._recorded_config(s), rec.get("config", {}),
-                            tuple(self.agent_cls.requires))
+            return None  # trains every seed (the published ones again, with the same settings)
+        versions = sorted({str((r.get("code") or {}).get("commit", "unrecorded"))[:10] for r in found.values()})
         print(f"{self.agent_cls.name} {self.task.name} seed(s) {seeds}: published in {self.cfg.publish_dir} "
-              f"with these settings; not redone")
+              f"with these settings (code {', '.join(versions)}); not redone")
         return found[self.cfg.seed] if self.seeds is None else found
 
     def _publish(self, out: dict) -> None:
@@ -321,6 +329,7 @@ class OfflineTrainer:
             **agent.extra_results(), **extra, "requires": self.required, "checkpoint": str(model_file(run_dir, agent.name)),
             "task_settings": self.task_settings, "threads": torch.get_num_threads(), "final": final,
             "config": self._recorded_config(seed),  # the agent as trained
+            "code": code_version(),
         }
         atomic_write_text(run_dir / "results.json", json.dumps(results, indent=2))
         return results

@@ -18,7 +18,7 @@ from torchrl_ebm.envs import make_ogbench_env
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.tasks import get_task
 from torchrl_ebm.trainers.offline import model_file, train
-from torchrl_ebm.trainers.publish import check_published, copy_published, read_json
+from torchrl_ebm.trainers.publish import check_published, code_version, copy_published, read_json
 
 __all__ = ["run_pipeline", "agent_chain", "write_report", "task_stage_defaults"]
 
@@ -143,7 +143,8 @@ def write_report(run_dir: Path, results: dict) -> None:
     lines += ["", "| stage | seconds |", "|---|---|"]
     lines += [f"| {k} | {v:.0f} |" for k, v in results["wall_seconds"].items()]
     lines += ["", "## Figures", ""]
-    lines += [f"![{name}]({path})" for name, path in results["figures"].items()]
+    lines += [f"![{name}]({path})" for name, path in results["figures"].items()] or [
+        "In the run folder (`figures/`); not published with the results."]
     lines += ["", "## Config", "", "```yaml", OmegaConf.to_yaml(OmegaConf.create(results["config"])), "```"]
     atomic_write_text(run_dir / "report.md", "\n".join(lines))
 
@@ -180,7 +181,7 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     stage_cfgs = {stage: compose_stage(o) for stage, o in stage_overrides.items()}
     publish = Path(cfg.publish_dir) / task.name / cfg.size.name / f"seed{cfg.seed}" if cfg.get("publish_dir") else None
     if publish is not None:
-        done = _published_summary(publish, chain, stage_cfgs)
+        done = _published_summary(publish, chain, stage_cfgs, cfg)
         if done is not None:
             return done
 
@@ -247,7 +248,7 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
         # each stage's own extras: the top-level ones are this run's chain's (an energy model's planner and
         # basin there are the final agent's when two energy models share the folder)
         "stage_extras": stage_extras,
-        "wall_seconds": walls, "dataset_generated": generated, "figures": figures,
+        "wall_seconds": walls, "dataset_generated": generated, "figures": figures, "code": code_version(),
         "artifacts": {stage: str(model_file(stages[stage], stage)) for stage in chain},
         "config": {"pipeline": OmegaConf.to_container(cfg, resolve=True),
                    **{stage: OmegaConf.to_container(c, resolve=True) for stage, c in stage_cfgs.items()}},
@@ -259,34 +260,88 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     return results
 
 
-def _published_summary(publish: Path, chain: list[str], stage_cfgs: dict[str, DictConfig]) -> dict | None:
-    """The published summary when ``publish`` holds every stage of ``chain`` trained with these configs
-    (an error naming what differs when one was trained with others), else None."""
+_DATASET_FIELDS = ("data_seed", "generate")  # pipeline fields that change a generated dataset
+
+
+def _published_stage_config(publish: Path, stage: str, summary: dict) -> dict | None:
+    """The composed config a published stage was trained with: its ``config.yaml``, else the summary's entry."""
+    path = publish / stage / "config.yaml"
+    if path.is_file():
+        return OmegaConf.to_container(OmegaConf.load(path), resolve=True)
+    return (summary.get("config") or {}).get(stage)
+
+
+def _published_summary(publish: Path, chain: list[str], stage_cfgs: dict[str, DictConfig],
+                       cfg: DictConfig) -> dict | None:
+    """The published summary when ``publish`` holds every stage of ``chain`` trained with these configs, else
+    None. Every stage that is published is checked first: one trained with other settings (or a summary
+    whose dataset settings differ) is an error naming what differs, also when other stages are missing."""
     summary = read_json(publish / "results.json")
-    if summary is None or not all(stage in summary.get("config", {}) and (publish / stage / "results.json").is_file()
-                                  for stage in chain):
+    if summary is None:
         return None
+    recorded = (summary.get("config") or {}).get("pipeline") or {}
+    now = OmegaConf.to_container(cfg, resolve=True)
+    check_published(publish / "results.json", {k: now.get(k) for k in _DATASET_FIELDS},
+                    {k: recorded.get(k) for k in _DATASET_FIELDS})
+    complete = True
     for stage in chain:
+        if not (publish / stage / "results.json").is_file():
+            complete = False
+            continue
+        config = _published_stage_config(publish, stage, summary)
+        if config is None:  # published without its config (by hand): cannot be checked, so it is redone
+            print(f"{publish / stage}: published without its config; redone and replaced")
+            complete = False
+            continue
         check_published(publish / stage / "results.json", OmegaConf.to_container(stage_cfgs[stage], resolve=True),
-                        summary["config"][stage], tuple(get_agent(stage).requires))
+                        config, tuple(get_agent(stage).requires))
+    if not complete:
+        return None
     print(f"{summary.get('task')} seed {summary.get('seed')}: stages {chain} published in {publish} with these "
-          f"settings; not redone")
+          f"settings (code {str((summary.get('code') or {}).get('commit', 'unrecorded'))[:10]}); not redone")
     return {**summary, "published_from": str(publish)}
 
 
 def _publish(run_dir: Path, publish: Path, results: dict, stages: list[str]) -> None:
-    """Copies the run's stage results and report into ``publish`` and writes its summary there, merged over a
-    summary already published for this task and seed (its other agents' methods, configs and extras kept)."""
+    """Copies the run's stage results and configs into ``publish`` and writes its summary and report there.
+
+    The summary is this run's (its ``stages``, ``artifacts``, wall times), merged over one already published
+    for this task and seed: that one's other agents join ``other_stages`` with their methods, configs and
+    extras, except a stage trained on another model than the one this run trained for it (``stale_stages``).
+    ``report.md`` is written from the merged summary, without the run's figures (they stay in the run folder).
+    """
     merged = json.loads(json.dumps(results))
+    merged["code"] = code_version()
+    merged["config"].update({s: OmegaConf.to_container(OmegaConf.load(run_dir / s / "config.yaml"), resolve=True)
+                             for s in stages if s not in merged["config"] and (run_dir / s / "config.yaml").is_file()})
     old = read_json(publish / "results.json")
     if old is not None:
-        for key in ("evaluation", "config", "other_stages", "stage_extras"):
-            merged[key] = {**old.get(key, {}), **merged.get(key, {})}
-        for key, value in old.items():
-            if merged.get(key) is None:
+        digests = {s: file_digest(model_file(run_dir / s, s)) for s in results["stages"]}
+        for stage in [*old.get("stages", []), *old.get("other_stages", {})]:
+            if stage in stages or stage in merged["other_stages"] or stage in merged["stale_stages"]:
+                continue
+            res = read_json(publish / stage / "results.json") or {}
+            changed = [f for f, info in (res.get("requires") or {}).items()
+                       if info.get("agent") in digests and info.get("sha256") != digests[info["agent"]]]
+            if changed:
+                merged["stale_stages"][stage] = f"published; trained on another {', '.join(changed)} than this run's"
+                continue
+            merged["other_stages"][stage] = f"{stage}/results.json"
+            for key, value in (res.get("final") or {}).items():
+                if isinstance(value, dict) and "per_task" in value:
+                    merged["evaluation"].setdefault(key, value)
+            merged["stage_extras"].setdefault(stage, (old.get("stage_extras") or {}).get(stage, {}))
+            if stage in (old.get("config") or {}):
+                merged["config"].setdefault(stage, old["config"][stage])
+        own = {"stages", "artifacts", "wall_seconds", "figures", "code", "agent", "dataset_generated", "stale_stages"}
+        stale = any(v.startswith("published;") for v in merged["stale_stages"].values())
+        for key, value in old.items():  # the published run's extras (e.g. its HILP encoder's Spearman), unless stale
+            if not stale and key not in own and merged.get(key) is None:
                 merged[key] = value
-        merged["stages"] = list(dict.fromkeys([*old.get("stages", []), *merged["stages"]]))
-    copy_published({"report.md": run_dir / "report.md",
-                    **{f"{stage}/results.json": run_dir / stage / "results.json" for stage in stages}}, publish)
+    merged["figures"] = {}
+    files = {f"{stage}/{name}": run_dir / stage / name for stage in stages for name in ("results.json", "config.yaml")
+             if (run_dir / stage / name).is_file()}
+    copy_published(files, publish)
     atomic_write_text(publish / "results.json", json.dumps(merged, indent=2))
+    write_report(publish, merged)
     print(f"published {publish}")

@@ -10,23 +10,31 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 import shutil
+import subprocess
+import tempfile
 from pathlib import Path
 
 from torchrl_ebm.errors import OGBenchInputError
 
-__all__ = ["comparable_config", "config_differences", "check_published", "copy_published", "read_json"]
+__all__ = ["comparable_config", "config_differences", "check_published", "copy_published", "read_json",
+           "code_version"]
 
 # fields that do not change a run's results: where its files are, how many threads it used, how it logs,
-# whether it resumed, and whether it was one run or a seed of a vmapped stack (the same numbers: tested)
+# validates (under a forked RNG) and checkpoints, whether it resumed, whether it was one run or a seed of a
+# vmapped stack (the same numbers: tested), and the size preset's own fields (every one that matters is
+# resolved into train.* / agent.* / eval.*, so a field added to a preset does not make old runs differ)
 _MACHINE_FIELDS = ("data.data_dir", "data.cache_dir", "threads", "logger", "train.resume", "train.stop_after",
+                   "train.log_interval", "train.val_interval", "train.val_batches", "train.checkpoint_interval",
                    "seeds", "publish_dir")
 
 
 def comparable_config(config: dict, requires: tuple[str, ...] = ()) -> dict:
-    """``config`` less the fields that do not change a run's results (folders, threads, logger, resume,
-    seed stacking, ``publish_dir``) and less the paths of the models it builds on (``agent.<field>`` for
-    each required model: the path differs between machines; the model's sha256 is in results.json).
+    """``config`` less the fields that do not change a run's results (folders, threads, logging, validation
+    and checkpoint intervals, resume, seed stacking, ``publish_dir``, the size preset's fields but its
+    name) and less the paths of the models it builds on (``agent.<field>`` for each required model: the
+    path differs between machines; the trainer compares the models' sha256 instead).
 
     Examples:
         >>> comparable_config({"seed": 0, "threads": 1, "data": {"data_dir": "/x", "generate_if_missing": True},
@@ -34,6 +42,8 @@ def comparable_config(config: dict, requires: tuple[str, ...] = ()) -> dict:
         {'seed': 0, 'data': {'generate_if_missing': True}, 'agent': {'steps': 3}}
     """
     out = copy.deepcopy(config)
+    if isinstance(out.get("size"), dict):
+        out["size"] = {"name": out["size"].get("name")}
     for dotted in _MACHINE_FIELDS + tuple(f"agent.{f}" for f in requires):
         *head, last = dotted.split(".")
         parent = out
@@ -71,7 +81,8 @@ def check_published(path: Path, now: dict, recorded: dict, requires: tuple[str, 
         shown = "; ".join(diff[:5]) + (f"; and {len(diff) - 5} more" if len(diff) > 5 else "")
         raise OGBenchInputError(
             f"{path} holds a published run of this task and seed trained with other settings (published != now: "
-            f"{shown}); use another publish_dir, or delete that file to redo the run")
+            f"{shown}; '(absent)': a field the published run's code did not have); run with the published "
+            f"values, use another publish_dir, or delete that file to redo the run")
 
 
 def copy_published(files: dict[str, Path], dst_dir: Path) -> list[Path]:
@@ -81,11 +92,31 @@ def copy_published(files: dict[str, Path], dst_dir: Path) -> list[Path]:
     for name, src in files.items():
         dst = dst_dir / name
         dst.parent.mkdir(parents=True, exist_ok=True)
-        tmp = dst.with_name(dst.name + ".tmp")
-        shutil.copyfile(src, tmp)
-        tmp.replace(dst)
+        fd, tmp = tempfile.mkstemp(dir=dst.parent, prefix=f".{dst.name}.", suffix=".tmp")  # unique: no collision
+        os.close(fd)
+        try:
+            shutil.copyfile(src, tmp)
+            os.replace(tmp, dst)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
         written.append(dst)
     return written
+
+
+def code_version() -> dict | None:
+    """``{"commit": sha, "dirty": bool}`` of the git checkout this package runs from, or None (not a checkout,
+    or no git): recorded with each result, and printed when a published run is reused (a result published by
+    older code is still reused: delete it to redo it after a change of behaviour)."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                timeout=10, check=True).stdout.strip()
+        status = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                                capture_output=True, text=True, timeout=10, check=True).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {"commit": commit, "dirty": bool(status.strip())}
 
 
 def read_json(path: Path) -> dict | None:
