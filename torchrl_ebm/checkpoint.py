@@ -3,13 +3,15 @@ from __future__ import annotations
 
 import os
 import random
+import shutil
+import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-__all__ = ["save_checkpoint", "load_checkpoint", "rng_state", "set_rng_state", "atomic_write_text"]
+__all__ = ["save_checkpoint", "load_checkpoint", "rng_state", "set_rng_state", "atomic_write", "atomic_write_text", "atomic_copy"]
 
 
 def rng_state() -> dict:
@@ -28,17 +30,23 @@ def set_rng_state(state: dict) -> None:
         torch.cuda.set_rng_state_all(state["cuda"])
 
 
-def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
-    """``torch.save`` to a temporary file in the same folder, then rename (never half-written)."""
+def atomic_write(path: str | Path, write) -> None:
+    """Calls ``write(tmp)`` on a unique temporary file beside ``path`` (``tempfile.mkstemp``: two writers of one
+    folder never share it), then renames it onto ``path``; an interrupted or failed write leaves no file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp-{os.getpid()}")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
     try:
-        torch.save(payload, tmp)
+        write(Path(tmp))
         os.replace(tmp, path)
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        Path(tmp).unlink(missing_ok=True)
+
+
+def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
+    """``torch.save`` to a temporary file in the same folder, then rename (never half-written)."""
+    atomic_write(path, lambda tmp: torch.save(payload, tmp))
 
 
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
@@ -46,12 +54,10 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp-{os.getpid()}")
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    """Writes ``text`` to ``path`` through a temporary file and a rename (never half-written)."""
+    atomic_write(path, lambda tmp: tmp.write_text(text))
+
+
+def atomic_copy(src: str | Path, dst: str | Path) -> None:
+    """Copies the file ``src`` to ``dst`` through a temporary file and a rename (never half-written)."""
+    atomic_write(dst, lambda tmp: shutil.copyfile(src, tmp))

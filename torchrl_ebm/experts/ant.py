@@ -38,7 +38,7 @@ from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import SACLoss, SoftUpdate
 from tqdm.auto import tqdm
 
-from torchrl_ebm.checkpoint import atomic_write_text
+from torchrl_ebm.checkpoint import atomic_write_text, save_checkpoint
 from torchrl_ebm.data.generation.policies import DirectionPolicy
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.modules.mlp import make_mlp, variance_scaling_uniform_
@@ -208,10 +208,8 @@ def train_ant_expert(cfg: DictConfig, run_dir: str | Path, *, progress: bool = T
 def save_ant_expert(actor: ProbabilisticActor, path: str | Path, *, hidden, env_steps: int) -> Path:
     """Writes ``actor`` (of :func:`make_sac_actor` with ``hidden``) where :func:`load_ant_expert` reads it."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save({"format": "torchrl_ebm.ant_expert/1", "hidden": list(hidden), "env_steps": int(env_steps),
-                "actor": actor.state_dict()}, tmp)
-    tmp.replace(path)
+    save_checkpoint(path, {"format": "torchrl_ebm.ant_expert/1", "hidden": list(hidden), "env_steps": int(env_steps),
+                           "actor": actor.state_dict()})
     return path
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDict
 from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.data import LazyMemmapStorage, TensorDictReplayBuffer
 from torchrl.envs import EnvCreator
@@ -18,7 +18,7 @@ from torchrl.envs.utils import ExplorationType
 from tqdm.auto import tqdm
 
 from torchrl_ebm.agents import load_agent, OfflineData
-from torchrl_ebm.checkpoint import atomic_write_text
+from torchrl_ebm.checkpoint import atomic_write, atomic_write_text
 from torchrl_ebm.data.ogbench_file import read_ogbench_file
 from torchrl_ebm.envs import make_ogbench_env
 from torchrl_ebm.errors import OGBenchInputError
@@ -102,12 +102,14 @@ def write_ogbench_file(episodes: list[TensorDict], path: str | Path) -> Path:
         t[-1] = True
         obs.append(o), act.append(a), term.append(t)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp.npz")
-    np.savez_compressed(tmp, observations=torch.cat(obs).numpy(), actions=torch.cat(act).numpy(),
-                        terminals=torch.cat(term).numpy())
-    read_ogbench_file(tmp)  # refuse to publish a file our own reader would refuse
-    tmp.replace(path)
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, observations=torch.cat(obs).numpy(), actions=torch.cat(act).numpy(),
+                                terminals=torch.cat(term).numpy())
+        read_ogbench_file(tmp)  # refuse to publish a file our own reader would refuse
+
+    atomic_write(path, write)
     return path
 
 

@@ -10,12 +10,10 @@ from __future__ import annotations
 
 import copy
 import json
-import os
-import shutil
 import subprocess
-import tempfile
 from pathlib import Path
 
+from torchrl_ebm.checkpoint import atomic_copy
 from torchrl_ebm.errors import OGBenchInputError
 
 __all__ = ["comparable_config", "config_differences", "check_published", "copy_published", "read_json",
@@ -90,17 +88,8 @@ def copy_published(files: dict[str, Path], dst_dir: Path) -> list[Path]:
     rename: an interrupted copy leaves no half-written ``results.json``); returns the written paths."""
     written = []
     for name, src in files.items():
-        dst = dst_dir / name
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=dst.parent, prefix=f".{dst.name}.", suffix=".tmp")  # unique: no collision
-        os.close(fd)
-        try:
-            shutil.copyfile(src, tmp)
-            os.replace(tmp, dst)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        written.append(dst)
+        atomic_copy(src, dst_dir / name)
+        written.append(dst_dir / name)
     return written
 
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+from torchrl_ebm.checkpoint import atomic_write, atomic_write_text
 from torchrl_ebm.data.generation.collect import EpisodeArrays, collect_episode
 from torchrl_ebm.data.generation.policies import DirectionPolicy, make_direction_policy
 from torchrl_ebm.data.generation.simulator import LocomazeSimulator
@@ -113,14 +114,11 @@ def _collect_chunk(episode_indices: list[int]) -> list[tuple[int, EpisodeArrays]
 
 # --- driver side -------------------------------------------------------------------
 def _atomic_savez(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    tmp = path.with_name(path.name + f".tmp-{os.getpid()}")
-    try:
+    def write(tmp: Path) -> None:
         with open(tmp, "wb") as f:
             np.savez_compressed(f, **arrays)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+
+    atomic_write(path, write)
 
 
 def generate_dataset(
@@ -268,7 +266,5 @@ def generate_dataset(
         "episodes_turned_over": round(float(flipped[:n_train].mean()), 4) if task.agent == "ant" else None,
     }
     meta_path = train_path.with_suffix(".json")
-    tmp = meta_path.with_name(meta_path.name + ".tmp")
-    tmp.write_text(json.dumps(meta, indent=2))
-    os.replace(tmp, meta_path)
+    atomic_write_text(meta_path, json.dumps(meta, indent=2))
     return train_path, val_path
