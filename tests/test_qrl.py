@@ -23,6 +23,34 @@ def test_iqe_by_hand():
     assert d([0.0, 0.0, 0.0, 0.0], [1.0, 0.0, 3.0, 0.0], a=0.25) == pytest.approx(0.25 * 2 + 0.75 * 3)
 
 
+def _iqe_by_sorting_all_ends(x, y, d, alpha):
+    """OGBench's ``GCIQEValue`` algorithm (sort the 2d ends, count the intervals covering each gap), as the reference."""
+    x, y = x.reshape(*x.shape[:-1], -1, d), y.reshape(*y.shape[:-1], -1, d)
+    valid = (x < y).to(x.dtype)
+    ends, order = torch.sort(torch.cat([x, y], -1), dim=-1)
+    step = torch.gather(torch.cat([-valid, valid], -1), -1, order)  # an x end opens a valid interval
+    covered = -(torch.cumsum(step, -1) < 0).to(x.dtype)
+    increments = torch.cat([covered[..., :1], covered[..., 1:] - covered[..., :-1]], -1)
+    components = (ends * increments).sum(-1)
+    return alpha * components.mean(-1) + (1 - alpha) * components.amax(-1)
+
+
+def test_iqe_matches_ogbench_algorithm_in_value_and_gradient():
+    torch.manual_seed(0)
+    for shape, d in [((64, 16), 8), ((4, 5, 64), 8), ((9, 12), 3), ((6, 4), 4)]:
+        x = torch.randn(*shape, dtype=torch.float64, requires_grad=True)
+        y = torch.randn(*shape, dtype=torch.float64, requires_grad=True)
+        ours, ref = iqe_distance(x, y, dim_per_component=d, alpha=0.3), _iqe_by_sorting_all_ends(x, y, d, 0.3)
+        torch.testing.assert_close(ours, ref, rtol=0, atol=1e-12)
+        w = torch.rand_like(ours)
+        for g_ours, g_ref in zip(torch.autograd.grad((w * ours).sum(), (x, y)), torch.autograd.grad((w * ref).sum(), (x, y))):
+            torch.testing.assert_close(g_ours, g_ref, rtol=0, atol=1e-12)
+    # by hand: [0, 1] u [0.5, 2] = [0, 2]: d/dx = (-1, 0) (the merged run's start), d/dy = (0, 1) (its end)
+    x, y = torch.tensor([[0.0, 0.5]], requires_grad=True), torch.tensor([[1.0, 2.0]], requires_grad=True)
+    gx, gy = torch.autograd.grad(iqe_distance(x, y, dim_per_component=2, alpha=1.0).sum(), (x, y))
+    assert gx.tolist() == [[-1.0, 0.0]] and gy.tolist() == [[0.0, 1.0]]
+
+
 def test_iqe_is_a_quasimetric():
     torch.manual_seed(0)
     x, y, z = torch.randn(3, 200, 32).unbind(0)
