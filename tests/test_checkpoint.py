@@ -31,3 +31,17 @@ def test_a_failed_write_keeps_the_old_file_and_removes_its_temporary(tmp_path):
     with pytest.raises(FileNotFoundError):
         atomic_copy(tmp_path / "missing.json", target)
     assert [p.name for p in tmp_path.iterdir()] == ["x.json"]
+
+
+def test_written_files_get_the_permissions_of_a_plain_open(tmp_path):
+    import os
+
+    old = os.umask(0o022)
+    try:
+        atomic_write_text(tmp_path / "a.json", "{}")
+        assert (tmp_path / "a.json").stat().st_mode & 0o777 == 0o644  # not mkstemp's 0o600
+        os.chmod(tmp_path / "a.json", 0o640)
+        atomic_write_text(tmp_path / "a.json", "[]")  # a replaced file keeps its permissions
+        assert (tmp_path / "a.json").stat().st_mode & 0o777 == 0o640
+    finally:
+        os.umask(old)

@@ -30,15 +30,26 @@ def set_rng_state(state: dict) -> None:
         torch.cuda.set_rng_state_all(state["cuda"])
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write(path: str | Path, write) -> None:
     """Calls ``write(tmp)`` on a unique temporary file beside ``path`` (``tempfile.mkstemp``: two writers of one
-    folder never share it), then renames it onto ``path``; an interrupted or failed write leaves no file."""
+    folder never share it), then renames it onto ``path``; an interrupted or failed write leaves no file.
+
+    ``mkstemp`` creates its file readable by its owner only; the result gets the permissions a plain ``open``
+    would have given it (those of the file it replaces, else ``0o666`` less the umask), so datasets and
+    results stay readable by the group and others as before."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     try:
         write(Path(tmp))
+        os.chmod(tmp, path.stat().st_mode & 0o7777 if path.exists() else 0o666 & ~_umask())
         os.replace(tmp, path)
     finally:
         Path(tmp).unlink(missing_ok=True)
