@@ -1,4 +1,8 @@
 """torchrl_ebm: goal-conditioned planning with energy-shaped latent world models, TorchRL-native."""
+from torchrl_ebm.cpu import enable_mkl_intel_path
+
+enable_mkl_intel_path()  # before anything imports torch (torchrl_ebm/cpu.py: MKL's fast kernels on AMD CPUs)
+
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.tasks import OGBenchTask, get_task, list_tasks
 

@@ -22,6 +22,7 @@ from torch.utils._python_dispatch import TorchDispatchMode
 from torch.utils.flop_counter import flop_registry
 
 from torchrl_ebm.agents import get_agent
+from torchrl_ebm.cpu import mkl_intel_path
 from torchrl_ebm.evaluation import evaluate_goal_policy
 from torchrl_ebm.objectives import SeedStack
 from torchrl_ebm.tasks import get_task
@@ -250,7 +251,8 @@ def run_benchmark(cfg: DictConfig, compose_run: Callable[[list[str]], DictConfig
     ref_cfg = cfg.get("reference")
     not_ready = _reference_ready(ref_cfg)
     res = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
-                       "torch_threads": torch.get_num_threads(), "torch": torch.__version__},
+                       "torch_threads": torch.get_num_threads(), "torch": torch.__version__,
+                       "mkl_intel_path": mkl_intel_path()},
            "matmul_peak_gflops": peaks["float32"], "matmul_peak_gflops_by_dtype": peaks, "sizes": {},
            "reference": {"status": not_ready or "timed in this run", "runs": {}}}
     runs, reference_cache = {}, {}
@@ -302,6 +304,8 @@ def to_markdown(res: dict) -> str:
              "matmul peak (512x512) " + ", ".join(f"{v:.0f} GFLOP/s {k}" for k, v in peaks.items())
              + (f" before, {res['matmul_peak_gflops_after']:.0f} GFLOP/s float32 after" if "matmul_peak_gflops_after" in res
                 else "") + ".",
+             *([f"MKL's Intel path (torchrl_ebm.cpu): {'on' if mkl['active'] else 'off'} ({mkl['reason']})."]
+               if (mkl := res["machine"].get("mkl_intel_path")) else []),
              f"Reference (OGBench's JAX agents): {res.get('reference', {}).get('status', 'not set up')}.", "",
              "| size | agent | precision | steps/s | GFLOP/step | GFLOP/s | % of peak | reference (JAX, steps/s) | ratio "
              "| reference GFLOP/step | ratio per FLOP |",

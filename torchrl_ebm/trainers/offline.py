@@ -15,6 +15,7 @@ from tqdm.auto import tqdm
 
 from torchrl_ebm.agents import Agent, file_digest, get_agent, merge_config, OfflineData, read_agent_file, save_agent
 from torchrl_ebm.checkpoint import atomic_write_text
+from torchrl_ebm.cpu import mkl_intel_path
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.evaluation import evaluate_goal_policy
 from torchrl_ebm.objectives import SeedStack
@@ -327,7 +328,8 @@ class OfflineTrainer:
             "task": self.task.name, "agent": agent.name, "method": agent.name, "seed": seed,
             "size": self.cfg.get("size", {}).get("name"), "steps": step, "batch_size": int(self.cfg.train.batch_size),
             **agent.extra_results(), **extra, "requires": self.required, "checkpoint": str(model_file(run_dir, agent.name)),
-            "task_settings": self.task_settings, "threads": torch.get_num_threads(), "final": final,
+            "task_settings": self.task_settings, "threads": torch.get_num_threads(),
+            "mkl_intel_path": mkl_intel_path()["active"], "final": final,
             "config": self._recorded_config(seed),  # the agent as trained
             "code": code_version(),
         }
