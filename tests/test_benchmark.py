@@ -45,7 +45,7 @@ def test_the_reference_is_timed_in_the_run_and_ratios_come_from_it(compose_cfg, 
     script.write_text("import sys, json\nrates = {'gciql': 4.0, 'crl': 2.0, 'hiql': 8.0}\n"
                       "print(json.dumps({'agent': sys.argv[1], 'size': sys.argv[2], 'steps_per_s': rates[sys.argv[1]]}))\n")
     cfg = _tiny(compose_cfg, "sizes=[cpu]", "agents=[gciql,hilp,crl]", "precisions=[float32]", "seed_stack_sizes=[]",
-                "eval_agent=gciql", "timed_steps=1", "timed_rounds=1", "warmup_steps=0",
+                "eval_agent=gcbc",  # not among the timed agents: its run is composed for the evaluation alone "timed_steps=1", "timed_rounds=1", "warmup_steps=0",
                 f"reference.python={sys.executable}", f"reference.impls={tmp_path}", f"reference.script={script}")
     res = run_benchmark(cfg, compose_train)
     cpu = res["sizes"]["cpu"]
@@ -58,10 +58,12 @@ def test_the_reference_is_timed_in_the_run_and_ratios_come_from_it(compose_cfg, 
     assert abs(cpu["gciql"]["reference"]["flop_ratio"] - cpu["gciql"]["reference"]["ratio"]) < 1e-9
     # HILP is compared with HIQL too (listed in reference.compare): timed in the same run, its own ratio
     assert abs(cpu["hilp"]["references"]["hiql"]["ratio"] - cpu["hilp"]["steps_per_second"] / 8.0) < 1e-9
-    assert "GCIQL 4.00" in to_markdown(res)
+    assert "GCIQL 4.00" in to_markdown(res) and res["evaluation"]["agent"] == "gcbc"
+    assert res["machine"]["mkl_intel_path"]["reason"] and "MKL's Intel path" in to_markdown(res)
     broken = _tiny(compose_cfg, "sizes=[cpu]", "agents=[gcbc]", "precisions=[float32]", "seed_stack_sizes=[]",
-                   "eval_agent=gcbc", "timed_steps=1", "timed_rounds=1", "warmup_steps=0",
+                   "eval_agent=null", "timed_steps=1", "timed_rounds=1", "warmup_steps=0",
                    f"reference.python={sys.executable}", f"reference.impls={tmp_path}", f"reference.script={script}")
     out = run_benchmark(broken, compose_train)  # the stand-in knows no gcbc: the failure is reported, not a ratio
     assert "error" in out["reference"]["runs"]["gcbc/cpu"] and "reference" not in out["sizes"]["cpu"]["gcbc"]
     assert "Reference gcbc/cpu failed" in to_markdown(out)
+    assert "evaluation" not in out and "Evaluation" not in to_markdown(out)  # eval_agent: null

@@ -293,7 +293,11 @@ def run_benchmark(cfg: DictConfig, compose_run: Callable[[list[str]], DictConfig
                     e.setdefault("reference", r)  # the first comparison; every one under "references"
                     e.setdefault("references", {})[ref_agent] = r
         res["sizes"][size] = entry
-    res["evaluation"] = bench_eval(runs[(cfg.sizes[0], cfg.eval_agent)], cfg)
+    if cfg.get("eval_agent"):  # its run config, composed here when the agent was not timed above
+        key = (cfg.sizes[0], cfg.eval_agent)
+        run = runs.get(key) or compose_run([f"agent={cfg.eval_agent}", f"size={cfg.sizes[0]}", f"task={cfg.task}",
+                                            *[f"agent.{o}" for o in (cfg.agent_overrides or {}).get(cfg.eval_agent, [])]])
+        res["evaluation"] = bench_eval(run, cfg)
     res["matmul_peak_gflops_after"] = matmul_peak_gflops()
     return res
 
@@ -339,7 +343,9 @@ def to_markdown(res: dict) -> str:
             lines.append(f"\n{agent}, {x['seeds']} seeds at {size} size: one vmapped SeedStack update "
                          f"{x['stacked_seed_steps_per_second']:.1f} seed-steps/s vs separate updates "
                          f"{x['separate_seed_steps_per_second']:.1f} ({x['gain']:.2f}x).")
-    ev = res["evaluation"]
+    ev = res.get("evaluation")
+    if ev is None:  # eval_agent: null
+        return "\n".join(lines)
     lines += ["", f"Evaluation ({ev['agent']}, {ev['episodes_batched']} episodes batched, at most "
               f"{ev['max_episode_steps']} steps): vector env {ev['batched_vector_env_steps_per_second']:.0f} env "
               f"steps/s, SerialEnv {ev['batched_serial_env_steps_per_second']:.0f}, one episode at a time "
