@@ -45,7 +45,7 @@ def test_the_reference_is_timed_in_the_run_and_ratios_come_from_it(compose_cfg, 
     script.write_text("import sys, json\nrates = {'gciql': 4.0, 'crl': 2.0, 'hiql': 8.0}\n"
                       "print(json.dumps({'agent': sys.argv[1], 'size': sys.argv[2], 'steps_per_s': rates[sys.argv[1]]}))\n")
     cfg = _tiny(compose_cfg, "sizes=[cpu]", "agents=[gciql,hilp,crl]", "precisions=[float32]", "seed_stack_sizes=[]",
-                "eval_agent=gcbc",  # not among the timed agents: its run is composed for the evaluation alone "timed_steps=1", "timed_rounds=1", "warmup_steps=0",
+                "eval_agent=gcbc", "timed_steps=1", "timed_rounds=1", "warmup_steps=0",  # gcbc: not timed, composed for the evaluation
                 f"reference.python={sys.executable}", f"reference.impls={tmp_path}", f"reference.script={script}")
     res = run_benchmark(cfg, compose_train)
     cpu = res["sizes"]["cpu"]

@@ -3,8 +3,8 @@
 PyTorch's x86 wheels do their float32 matmuls with Intel oneMKL. MKL chooses its kernels by asking
 whether the CPU is an Intel one (``mkl_serv_intel_cpu_true``) and, on other vendors' CPUs, takes a
 generic path that ignores most of the instruction set: on this project's AMD EPYC machines (AVX-512)
-a 256-wide ``sgemm`` runs at about half the speed the same call gets on MKL's Intel path, and the
-training updates of every agent are matmul-bound (``docs/results.md``, speed section). The dispatch
+MKL's generic AVX2 kernel runs where its AVX-512 one could (256-512-wide ``sgemm`` 1.0-2x slower in our
+A/Bs on a noisy VM), and the training updates of every agent are mostly matmuls (``docs/results.md``, speed section). The dispatch
 is an internal function of the MKL inside ``libtorch_cpu.so``; a definition of it that is loaded into
 the process's global symbol scope *before torch is imported* is the one MKL's calls resolve to. This
 module loads such a definition (``torchrl_ebm/_native/mkl_intel_path.c``, built with the package) at
@@ -42,18 +42,14 @@ _status: dict | None = None
 
 
 def _cpu_vendor_and_flags() -> tuple[str | None, set[str]]:
+    """``(vendor_id, flags)`` from ``/proc/cpuinfo`` (x86 ``flags`` and Arm ``Features``, over all cores);
+    ``(None, set())`` where it cannot be read."""
     try:
-        text = Path("/proc/cpuinfo").read_text()
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
     except OSError:
         return None, set()
-    vendor, flags = None, set()
-    for line in text.splitlines():
-        key, _, value = line.partition(":")
-        key = key.strip()
-        if key == "vendor_id" and vendor is None:
-            vendor = value.strip()
-        elif key == "flags" and not flags:
-            flags = set(value.split())
+    vendor = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("vendor_id")), None)
+    flags = {f for line in lines if line.startswith(("flags", "Features")) for f in line.split(":", 1)[1].split()}
     return vendor, flags
 
 

@@ -6,11 +6,11 @@ import functools
 import random
 import warnings
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 import torch
 
+from torchrl_ebm.cpu import _cpu_vendor_and_flags
 from torchrl_ebm.errors import OGBenchInputError
 
 __all__ = ["seed_everything", "resolve_device", "autocast", "PRECISIONS", "MetricMeans", "log_metrics",
@@ -84,11 +84,7 @@ class SlowPrecisionWarning(UserWarning):
 def cpu_bfloat16_support() -> bool | None:
     """Whether this CPU has bfloat16 matmul instructions (AMX-BF16 or AVX512-BF16 in ``/proc/cpuinfo``'s
     ``flags``, Arm's ``bf16`` in its ``Features``); None where that cannot be read."""
-    try:
-        lines = Path("/proc/cpuinfo").read_text().splitlines()
-    except OSError:
-        return None
-    flags = {f for line in lines if line.startswith(("flags", "Features")) for f in line.split(":", 1)[1].split()}
+    flags = _cpu_vendor_and_flags()[1]
     if not flags:
         return None
     return bool(flags & {"amx_bf16", "avx512_bf16", "bf16"})  # x86 AMX / AVX512-BF16; Arm's bf16 feature
