@@ -1,6 +1,7 @@
 """Ensembles as stacked parameters: batched matmuls for plain MLPs, ``torch.vmap`` otherwise."""
 from __future__ import annotations
 
+import contextlib
 import copy
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -122,10 +123,33 @@ class StackedEnsemble(nn.Module):
         self._inference_members: dict[int, tuple[int, nn.Module, tuple | None]] = {}
         self._first_key = next(iter(self.params.keys(True, True)))
         self._program = _batched_program(self._skeleton) if batched_layers else None
+        # stacked parameters read instead of self.params inside using() (a plain list: a TensorDictParams
+        # set as an attribute would be registered as a submodule)
+        self._overrides: list[TensorDict] = []
 
     @property
     def _skeleton(self) -> nn.Module:
         return self._skeletons[0]
+
+    @property
+    def _active_params(self) -> TensorDict:
+        return self._overrides[-1] if self._overrides else self.params
+
+    @contextlib.contextmanager
+    def using(self, params: TensorDict):
+        """Within the block, the batched forward reads its stacked parameters from ``params`` (the
+        structure of :attr:`params`, e.g. a target copy or a detached view) instead of :attr:`params`:
+        what ``params.to_module(ensemble)`` does, with one attribute set instead of a walk over leaves
+        (:func:`~torchrl_ebm.objectives.functional.swap_params`). ``params`` must have the ensemble's
+        batch size ``[size]`` (as :attr:`params` and its copies have)."""
+        if tuple(params.batch_size[:1]) != (self.size,):
+            raise ValueError(f"StackedEnsemble.using: params of batch size {tuple(params.batch_size)}, expected "
+                             f"({self.size}, ...)")
+        self._overrides.append(params)
+        try:
+            yield self
+        finally:
+            self._overrides.pop()
 
     def _call_member(self, params: TensorDict, *inputs: torch.Tensor) -> torch.Tensor:
         with params.to_module(self._skeleton):
@@ -136,7 +160,7 @@ class StackedEnsemble(nn.Module):
         batch_shape = x.shape[:-1]
         h = x.reshape(1, -1, x.shape[-1]).expand(self.size, -1, -1)  # [E, N, in], shared by all members
         rows = h.shape[1]
-        params = self.params
+        params = self._active_params
         folded = None  # (gain, shift) of a LayerNorm affine left for the next linear layer
         for layer in layers:
             if layer.kind == "linear":
@@ -181,8 +205,8 @@ class StackedEnsemble(nn.Module):
             return self._batched_forward(*self._program, inputs)
         if self.use_vmap:
             in_dims = (0,) + (None,) * len(inputs)
-            return torch.vmap(self._call_member, in_dims, randomness="error")(self.params, *inputs)
-        return torch.stack([self._call_member(self.params[k], *inputs) for k in range(self.size)])
+            return torch.vmap(self._call_member, in_dims, randomness="error")(self._active_params, *inputs)
+        return torch.stack([self._call_member(self._active_params[k], *inputs) for k in range(self.size)])
 
     def member(self, k: int, *inputs: torch.Tensor) -> torch.Tensor:
         """Output of member ``k`` only: ``[*B, out]``.
@@ -193,6 +217,8 @@ class StackedEnsemble(nn.Module):
         layer by layer as functional ops (:func:`~torchrl_ebm.modules.mlp.call_plain_chain`).
         """
         first = self.params.get(self._first_key)
+        if self._overrides:
+            return self._call_member(self._overrides[-1][k], *inputs)
         if torch.is_grad_enabled() or torch._C._functorch.is_functorch_wrapped_tensor(first):
             return self._call_member(self.params[k], *inputs)  # training, or swapped in under vmap
         # valid while the stacked tensors are the same storage (in-place updates, load_state_dict);

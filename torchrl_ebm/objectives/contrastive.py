@@ -11,6 +11,8 @@ from tensordict.nn import dispatch, TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
+from torchrl_ebm.objectives.functional import swap_params
+
 __all__ = ["ContrastiveCriticLoss"]
 
 
@@ -76,7 +78,7 @@ class ContrastiveCriticLoss(LossModule):
         obs = tensordict.get(k.observation)
         inputs = TensorDict({"observation": obs, "action": tensordict.get(k.action), "goal": tensordict.get(k.goal)},
                             batch_size=obs.shape[:1])
-        with self.critic_network_params.to_module(self.critic_network):
+        with swap_params(self.critic_network_params, self.critic_network):
             out = self.critic_network(inputs)
         phi, psi = out.get("phi"), out.get("psi")
         if phi.dim() == 2:  # an ensemble of one written without its dim

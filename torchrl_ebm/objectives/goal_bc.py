@@ -10,6 +10,8 @@ from tensordict.utils import NestedKey
 from torchrl.modules import ProbabilisticActor
 from torchrl.objectives import LossModule
 
+from torchrl_ebm.objectives.functional import swap_params
+
 __all__ = ["GoalConditionedBCLoss"]
 
 
@@ -72,7 +74,7 @@ class GoalConditionedBCLoss(LossModule):
         k = self.tensor_keys
         obs, action = tensordict.get(k.observation), tensordict.get(k.action)
         inputs = TensorDict({k.observation: obs, k.goal: tensordict.get(k.actor_goal)}, batch_size=obs.shape[:1])
-        with self.actor_network_params.to_module(self.actor_network):
+        with swap_params(self.actor_network_params, self.actor_network):
             dist = self.actor_network.get_dist(inputs)
         log_prob = dist.log_prob(action)
         mean = dist.mean if hasattr(dist, "mean") else dist.base_dist.loc

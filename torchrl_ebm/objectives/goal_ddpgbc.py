@@ -9,6 +9,7 @@ from tensordict.nn import dispatch, TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torchrl.modules import ProbabilisticActor
 
+from torchrl_ebm.objectives.functional import swap_params
 from torchrl_ebm.objectives.goal_bc import GoalConditionedBCLoss
 from torchrl_ebm.objectives.goal_value import ensemble_values
 
@@ -85,7 +86,7 @@ class GoalConditionedDDPGBCLoss(GoalConditionedBCLoss):
         k = self.tensor_keys
         obs, goal, action = tensordict.get(k.observation), tensordict.get(k.actor_goal), tensordict.get(k.action)
         inputs = TensorDict({k.observation: obs, k.goal: goal}, batch_size=obs.shape[:1])
-        with self.actor_network_params.to_module(self.actor_network):
+        with swap_params(self.actor_network_params, self.actor_network):
             dist = self.actor_network.get_dist(inputs)
         pi = dist.mean if self.deterministic else dist.rsample()
         inputs.set(k.action, pi.clamp(-1.0, 1.0))

@@ -10,6 +10,7 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
 from torchrl_ebm.objectives.expectile import implicit_value_loss
+from torchrl_ebm.objectives.functional import swap_params
 
 __all__ = ["GoalConditionedValueLoss", "ensemble_values"]
 
@@ -21,7 +22,7 @@ def ensemble_values(network: TensorDictModuleBase, params: TensorDictBase | None
     if params is None:
         out = network(td.copy())
     else:
-        with params.to_module(network):
+        with swap_params(params, network):
             out = network(td.copy())
     v = out[key]
     return (v if out.batch_dims > td.batch_dims else v.unsqueeze(0)).squeeze(-1)

@@ -11,6 +11,7 @@ from torchrl.objectives import LossModule
 
 from torchrl_ebm.modules.hilbert import hilbert_value, HilbertEncoder
 from torchrl_ebm.objectives.expectile import implicit_value_loss
+from torchrl_ebm.objectives.functional import swap_params
 
 __all__ = ["HilbertRepresentationLoss"]
 
@@ -103,7 +104,7 @@ class HilbertRepresentationLoss(LossModule):
         return [k.observation, ("next", k.observation), k.goal, ("next", k.reward), ("next", k.terminated)]
 
     def _phi(self, params: TensorDictBase, observation: torch.Tensor) -> torch.Tensor:
-        with params.to_module(self.encoder_network):
+        with swap_params(params, self.encoder_network):
             return self.encoder_network(observation)
 
     @dispatch

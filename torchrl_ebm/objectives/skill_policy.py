@@ -12,6 +12,7 @@ from torchrl.objectives import LossModule
 
 from torchrl_ebm.modules.hilbert import HilbertEncoder
 from torchrl_ebm.objectives.expectile import expectile_loss
+from torchrl_ebm.objectives.functional import swap_params
 
 __all__ = ["SkillPolicyLoss", "sample_unit_skills"]
 
@@ -171,13 +172,13 @@ class SkillPolicyLoss(LossModule):
 
     def _q(self, params, td) -> torch.Tensor:
         """``[E, B]`` values of the critic ensemble (E = 1 for a critic without an ensemble dim)."""
-        with params.to_module(self.qvalue_network):
+        with swap_params(params, self.qvalue_network):
             out = self.qvalue_network(td.copy())
         q = out[self.tensor_keys.state_action_value]
         return (q if out.batch_dims > td.batch_dims else q.unsqueeze(0)).squeeze(-1)
 
     def _v(self, td) -> torch.Tensor:
-        with self.value_network_params.to_module(self.value_network):
+        with swap_params(self.value_network_params, self.value_network):
             return self.value_network(td.copy())[self.tensor_keys.state_value].squeeze(-1)
 
     @dispatch
@@ -214,7 +215,7 @@ class SkillPolicyLoss(LossModule):
 
         adv = (target_q - v.detach()).detach()
         weight = torch.exp(self.temperature * adv).clamp_max(self.max_weight)
-        with self.actor_network_params.to_module(self.actor_network):
+        with swap_params(self.actor_network_params, self.actor_network):
             dist = self.actor_network.get_dist(cur.copy())
         log_prob = dist.log_prob(action)
         loss_actor = -(weight * log_prob).mean()
