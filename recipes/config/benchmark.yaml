@@ -11,7 +11,7 @@ warmup_steps: 5
 timed_steps: 30
 timed_rounds: 5               # steps/s = median over rounds of timed_steps / timed_rounds steps
 decision_batches: [1, 250]
-decision_repeats: 50
+decision_repeats: 50          # timed policy calls per round (decision ms = median over timed_rounds rounds)
 eval_agent: ebm               # whose default policy the evaluation throughput is measured with (null: not measured)
 eval_episodes_per_task: 50   # batched evaluation of 5 x N episodes (OGBench: N = 50) ...
 eval_single_episodes: 10     # ... vs this many episodes one at a time (rate per env step)

@@ -145,7 +145,9 @@ def bench_seed_stack(run_cfg: DictConfig, cfg: DictConfig) -> dict:
 
 
 def bench_decision(run_cfg: DictConfig, cfg: DictConfig) -> dict:
-    """Milliseconds per decision of the agent's default evaluation policy, at each batch size."""
+    """Milliseconds per decision of the agent's default evaluation policy, at each batch size: the
+    median over ``timed_rounds`` rounds of ``decision_repeats`` calls each (a neighbour's burst on a
+    shared machine inflates one round, not the median)."""
     agent = _agent(run_cfg).eval()
     policy, task = agent.policy(), get_task(run_cfg.task)
     out = {}
@@ -155,10 +157,13 @@ def bench_decision(run_cfg: DictConfig, cfg: DictConfig) -> dict:
                             batch_size=[b])
             for _ in range(5):
                 policy(td.clone())
-            start = time.perf_counter()
-            for _ in range(cfg.decision_repeats):
-                policy(td.clone())
-            out[f"decision_ms_batch{b}"] = 1000 * (time.perf_counter() - start) / cfg.decision_repeats
+            rounds = []
+            for _ in range(max(1, int(cfg.timed_rounds))):
+                start = time.perf_counter()
+                for _ in range(cfg.decision_repeats):
+                    policy(td.clone())
+                rounds.append(1000 * (time.perf_counter() - start) / cfg.decision_repeats)
+            out[f"decision_ms_batch{b}"] = statistics.median(rounds)
     return out
 
 
