@@ -122,3 +122,15 @@ def test_ant_episodes_report_how_many_turned_the_ant_over(monkeypatch):
     assert res["turned_over"] == {"task1": 0.5, "task2": 0.0}
     assert "turned_over" not in evaluate_goal_policy(still, "pointmaze-medium-navigate", episodes_per_task=1,
                                                      task_ids=[1], max_episode_steps=5, progress=False)
+
+
+def test_midpoint_planner_equals_the_recursion_written_out():
+    """HILP-Plan's recursion, z_g <- mean of the k candidates minimising max(|w - z_s|, |w - z_g|), three times."""
+    g = torch.Generator().manual_seed(0)
+    candidates, z_s, z_g = torch.randn(500, 8, generator=g), torch.randn(7, 8, generator=g), torch.randn(7, 8, generator=g)
+    planner = MidpointPlanner(candidates, num_recursions=3, num_knns=10)
+    expected = z_g
+    for _ in range(3):
+        score = torch.maximum((candidates[None] - z_s[:, None]).norm(dim=-1), (candidates[None] - expected[:, None]).norm(dim=-1))
+        expected = candidates[score.topk(10, dim=-1, largest=False).indices].mean(-2)
+    torch.testing.assert_close(planner(z_s, z_g), expected)

@@ -39,8 +39,10 @@ class MidpointPlanner(nn.Module):
         self.num_knns = min(int(num_knns), candidate_latents.shape[0])
 
     def forward(self, z_s: torch.Tensor, z_g: torch.Tensor) -> torch.Tensor:
+        d_s = torch.cdist(z_s, self.candidates)  # [B, N]: the same in every recursion, computed once
         for _ in range(self.num_recursions):
-            score = torch.maximum(torch.cdist(z_s, self.candidates), torch.cdist(z_g, self.candidates))
+            score = torch.cdist(z_g, self.candidates)
+            torch.maximum(score, d_s, out=score)
             nearest = score.topk(self.num_knns, dim=-1, largest=False).indices  # [B, k]
             z_g = self.candidates[nearest].mean(-2)
         return z_g
