@@ -45,6 +45,33 @@ def test_oracle_succeeds_and_standing_still_fails():
     assert res["overall"] == 0.0 and res["episode_lengths"] == {"task1": 30.0, "task3": 30.0}
 
 
+class _CountingOracle(_Oracle):
+    def __init__(self):
+        super().__init__()
+        self.rows = []
+
+    def forward(self, observation, goal):
+        self.rows.append(observation.shape[0])
+        return super().forward(observation, goal)
+
+
+def test_the_policy_sees_only_running_episodes_with_the_same_results():
+    """skip_finished (default) calls the policy on the running rows only; the episodes are the same as
+    with every row at every step (this policy is exact per row)."""
+    runs = {}
+    for skip in (True, False):
+        oracle = _CountingOracle()
+        policy = TensorDictModule(oracle, in_keys=["observation", "goal"], out_keys=["action"])
+        res = evaluate_goal_policy(policy, "pointmaze-medium-navigate", episodes_per_task=2, task_ids=[1, 2, 5],
+                                   seed=3, max_episode_steps=400, progress=False, skip_finished=skip)
+        runs[skip] = (res, oracle.rows)
+    (fast, rows_fast), (full, rows_full) = runs[True], runs[False]
+    assert fast["per_task"] == full["per_task"] and fast["episode_lengths"] == full["episode_lengths"]
+    assert fast["env_steps"] == full["env_steps"]
+    assert set(rows_full) == {6} and rows_fast[0] == 6 and min(rows_fast) < 6  # rows dropped as episodes end
+    assert sum(rows_fast) == fast["env_steps"]  # one policy row per env step taken
+
+
 def test_unit_direction():
     a, b = torch.zeros(3, 4), torch.randn(3, 4)
     torch.testing.assert_close(unit_direction(a, b).norm(dim=-1), torch.ones(3))

@@ -34,13 +34,16 @@ def evaluate_goal_policy(
     init_ij: Sequence[int] | None = None,
     goal_ij: Sequence[int] | None = None,
     pairs: Sequence | None = None,
+    skip_finished: bool = True,
 ) -> dict:
     """Success rates of a goal-conditioned policy on a task's evaluation tasks (OGBench protocol).
 
     ``episodes_per_task`` episodes of each task run as one batched env (one policy call per step
     for all episodes), with deterministic actions. An episode ends at the goal (OGBench's
     ``terminate_at_goal``) or at the time limit; its success is ``success`` at its final step.
-    Finished episodes are not stepped again (torchrl partial steps).
+    Finished episodes are not stepped again (torchrl partial steps), and the policy is called on the
+    running episodes' rows only (a planner's cost shrinks as episodes reach their goals; the policies
+    here treat rows independently, so this changes nothing but float rounding in batched matmuls).
 
     Args:
         policy: reads ``observation``, ``goal``; writes ``action``.
@@ -61,6 +64,8 @@ def evaluate_goal_policy(
         pairs: several custom tasks instead: ``(init_ij, goal_ij)`` pairs or ``{"init_ij", "goal_ij"}``
             dicts (e.g. :func:`~torchrl_ebm.evaluation.validation_pairs`), ``episodes_per_task``
             episodes each, reported as ``"pair1"``, ``"pair2"``, ... (run as a ``SerialEnv``).
+        skip_finished: call the policy only on the episodes still running (default); ``False``
+            calls it on every row at every step (a constant batch, e.g. to time the policy).
 
     Returns:
         ``{"per_task": {"task1": rate, ...}, "overall": mean over tasks, "episodes_per_task",
@@ -105,8 +110,16 @@ def evaluate_goal_policy(
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
             td: TensorDictBase = env.reset()
             for t in tqdm(range(steps), desc=f"eval {task.name}", disable=not progress, leave=False):
-                td = policy(td)
-                td.set("action", td.get("action").clamp(-1.0, 1.0))
+                running = ~finished
+                if not skip_finished or bool(running.all()):
+                    td = policy(td)
+                    action = td.get("action")
+                else:  # the finished rows' actions are ignored by the env (partial step)
+                    sub = policy(td[running])
+                    action = torch.zeros(n, *sub.get("action").shape[1:], dtype=sub.get("action").dtype,
+                                         device=device)
+                    action[running] = sub.get("action")
+                td.set("action", action.clamp(-1.0, 1.0))
                 td.set("_step", (~finished).unsqueeze(-1))
                 td = env.step(td)
                 env_steps += int((~finished).sum())
