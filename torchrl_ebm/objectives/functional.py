@@ -3,8 +3,8 @@
 torchrl's LossModules keep each network's parameters in ``<name>_params`` and run the network under
 ``params.to_module(network)``. That swap walks every leaf, sets it on the module and builds the
 tensordict that restores the old ones: on 2 CPU cores about 0.2-0.4 ms per call, a dozen calls per
-update step (GCIQL, HILP), i.e. up to a fifth of a small update's time and more than OGBench's whole
-jitted step spends outside its matmuls. Two cases need no generic swap:
+update step (GCIQL, HILP), about a fifth of the per-step dispatch overhead measured with tiny networks
+(docs/results.md). Two cases need no generic swap:
 
 - the network's parameters all live in :class:`~torchrl_ebm.modules.StackedEnsemble` containers (the
   value and critic ensembles): each ensemble reads its stacked parameters from the given tensordict
