@@ -253,6 +253,11 @@ class Agent(nn.Module, metaclass=abc.ABCMeta):
                                     f"{self.available_methods()}")
         return dict(self.policies(data if data is not None else OfflineData(self.task), [name]))[name]
 
+    def benchmark_policies(self, names: list[str] | None = None) -> Iterator[tuple[str, TensorDictModuleBase]]:
+        """The :meth:`policies` of an untrained agent (:meth:`for_benchmark`) built without a dataset, for
+        timing: an agent whose policies read the data overrides this with stand-ins of the same cost."""
+        return self.policies(OfflineData(self.task), names)
+
     def available_methods(self) -> list[str]:
         return list(self.method_names)
 

@@ -124,9 +124,20 @@ class HILPAgent(Agent):
         return MidpointPlanner(latents, num_recursions=ec.planning_recursions, num_knns=ec.planning_knns)
 
     def policies(self, data, names=None):
+        return self._policies(names, lambda: self.midpoint_planner(data))
+
+    def benchmark_policies(self, names=None):
+        """HILP-Plan searches ``eval.planning_states`` random latents (the search's cost does not depend on them)."""
+        ec = self.config.eval
+        latents = lambda: torch.randn(int(ec.planning_states), self.encoder.latent_dim,  # noqa: E731
+                                      device=module_device(self.encoder))
+        return self._policies(names, lambda: MidpointPlanner(latents(), num_recursions=ec.planning_recursions,
+                                                             num_knns=ec.planning_knns))
+
+    def _policies(self, names, make_planner):
         names = names or (["hilp", "hilp_plan"] if self.config.eval.planning else ["hilp"])
         for name in names:
-            planner = self.midpoint_planner(data) if name == "hilp_plan" else None
+            planner = make_planner() if name == "hilp_plan" else None
             yield name, make_hilp_policy(self.encoder, self.actor, planner=planner)
 
     def evaluation_extras(self, data: OfflineData, *, seed: int = 0) -> dict:

@@ -20,7 +20,7 @@ from torchrl_ebm.tasks import get_task
 from torchrl_ebm.trainers.offline import model_file, train
 from torchrl_ebm.trainers.publish import check_published, code_version, copy_published, read_json
 
-__all__ = ["run_pipeline", "agent_chain", "write_report", "task_stage_defaults"]
+__all__ = ["run_pipeline", "agent_chain", "write_report", "task_stage_defaults", "stage_overrides"]
 
 
 def agent_chain(name: str) -> list[str]:
@@ -74,6 +74,23 @@ def task_stage_defaults(cfg: DictConfig, stage: str) -> list[str]:
         if entry.get("sizes") is not None and cfg.size.name not in entry.sizes:
             continue
         out += [str(o) for o in (entry.get("stages") or {}).get(stage, [])]
+    return out
+
+
+def stage_overrides(cfg: DictConfig, run_dir: str | Path) -> dict[str, list[str]]:
+    """``{stage: train.yaml overrides}`` of every stage of the run's :func:`agent_chain`, in training
+    order: the run's task, seed, size, device and folders, ``agent=<stage>``, the models of the earlier
+    stages it requires (their files in ``run_dir``), ``cfg.stage_defaults[<stage>]``, the task's
+    :func:`task_stage_defaults`, then ``cfg.overrides[<stage>]``."""
+    run_dir = Path(run_dir)
+    final = cfg.agent.name if OmegaConf.is_config(cfg.agent) else str(cfg.agent)  # a config group, or a name
+    out = {}
+    for stage in agent_chain(final):  # the models a stage requires: the earlier stages' files
+        requires = [f"agent.{field}={model_file(run_dir / needed, needed)}"
+                    for field, needed in get_agent(stage).requires.items()]
+        out[stage] = (_common(cfg) + [f"agent={stage}", "eval.interval=0"] + requires
+                      + list((cfg.get("stage_defaults") or {}).get(stage, []))
+                      + task_stage_defaults(cfg, stage) + list((cfg.overrides or {}).get(stage, [])))
     return out
 
 
@@ -171,14 +188,7 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     chain = agent_chain(final)
     walls = {}
 
-    stage_overrides = {}
-    for stage in chain:  # each stage's training config (the models it requires: the earlier stages' files)
-        requires = [f"agent.{field}={model_file(run_dir / needed, needed)}"
-                    for field, needed in get_agent(stage).requires.items()]
-        stage_overrides[stage] = (_common(cfg) + [f"agent={stage}", "eval.interval=0"] + requires
-                                  + list((cfg.get("stage_defaults") or {}).get(stage, []))
-                                  + task_stage_defaults(cfg, stage) + list((cfg.overrides or {}).get(stage, [])))
-    stage_cfgs = {stage: compose_stage(o) for stage, o in stage_overrides.items()}
+    stage_cfgs = {stage: compose_stage(o) for stage, o in stage_overrides(cfg, run_dir).items()}
     publish = Path(cfg.publish_dir) / task.name / cfg.size.name / f"seed{cfg.seed}" if cfg.get("publish_dir") else None
     if publish is not None:
         done = _published_summary(publish, chain, stage_cfgs, cfg)
