@@ -81,7 +81,7 @@ def test_every_recipe_named_in_the_docs_exists():
             assert (ROOT / "recipes" / f"{name}.py").is_file(), f"{page.name}: recipes/{name}.py does not exist"
 
 
-@pytest.mark.parametrize("recipe", ["train", "evaluate", "pipeline", "benchmark", "table", "generate_dataset"])
+@pytest.mark.parametrize("recipe", ["train", "evaluate", "pipeline", "benchmark", "table", "table_cost", "generate_dataset"])
 def test_the_documented_commands_compose(recipe, compose_cfg):
     """Every documented command line's overrides name fields its config has (hydra composes it)."""
     checked = 0
