@@ -213,7 +213,13 @@ def test_antmaze_generation_with_an_expert_file(tmp_path, monkeypatch):
     monkeypatch.undo()
     # without noise the actions are the expert's own: the same file gives the same data, other weights other data
     kw = dict(num_episodes=1, episode_length=10, workers=1, noise=0.0, progress=False)
-    a = read_ogbench_file(generate_dataset("antmaze-medium-stitch", tmp_path / "a", expert=path, **kw)[0])
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)  # in-process collection runs the expert at one thread, then gives the caller its own back
+    try:
+        a = read_ogbench_file(generate_dataset("antmaze-medium-stitch", tmp_path / "a", expert=path, **kw)[0])
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(threads)
     b = read_ogbench_file(generate_dataset("antmaze-medium-stitch", tmp_path / "b", expert=path, **kw)[0])
     torch.manual_seed(1)
     other = save_ant_expert(make_sac_actor(num_cells=(16, 16)), tmp_path / "other.pt", hidden=(16, 16), env_steps=0)

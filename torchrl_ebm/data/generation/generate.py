@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 from tqdm.auto import tqdm
 
 from torchrl_ebm.checkpoint import atomic_write, atomic_write_text
@@ -218,6 +219,7 @@ def generate_dataset(
                 flipped[i] = bool(turned_over(ep.qpos).any())
         bar.update(len(results))
 
+    threads = torch.get_num_threads()  # in-process collection sets one thread for the expert: restored below
     try:
         if workers == 1:
             _init_worker(cfg, expert)
@@ -235,6 +237,7 @@ def generate_dataset(
     finally:
         bar.close()
         _WORKER.clear()
+        torch.set_num_threads(threads)
     collect_seconds = time.perf_counter() - start
 
     split = n_train * rows
