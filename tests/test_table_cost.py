@@ -14,8 +14,8 @@ TASK = "pointmaze-medium-navigate"
 
 def _cfg(compose_cfg, tmp_path, *extra):
     cfg = compose_cfg("table_cost", [f"tasks=[{TASK}]", "methods=[gcbc,ebm,ebm_paper]", "seeds=2", "threads=1",
-                                     "timing.warmup_steps=1", "timing.timed_steps=2", "timing.timed_rounds=1",
-                                     "evaluation.episodes_per_task=2", "evaluation.horizons=[3,6]",
+                                     "timing.warmup_steps=1", "timing.steps_per_round=1", "timing.rounds=2",
+                                     "evaluation.episodes_per_task=2", "evaluation.horizons=[3,6]", "evaluation.rounds=1",
                                      "generation.episodes=[1,2]", "generation.episode_length=10",
                                      f"results=[{tmp_path}/**/results.json]", *extra])
     # the pipeline's own overrides (the tiny size; the energy model eager: compiling it takes longer than the test)
@@ -49,6 +49,7 @@ def test_the_table_is_priced_from_its_measurements(compose_cfg, compose_train, t
     m, stages, seeds = res["measured"], res["stages"], 2
     assert set(stages) == {f"{TASK}/{s}" for s in ("gcbc", "hilp", "ebm", "ebm_paper")}  # HILP once, for two methods
     assert set(m["evaluations"]) == {"gcbc/point", "hilp/point", "hilp_plan/point", "ebm/point", "ebm_paper/point"}
+    assert all(len(u["rounds"]) == 2 for u in m["updates"].values())  # every update in each round
     for key, e in stages.items():
         stage = key.split("/")[1]
         assert e["steps"] == 20 and e["evaluations"] == 1  # size=tiny: 20 steps; the pipeline evaluates at the end only
@@ -85,6 +86,7 @@ def test_the_table_is_priced_from_its_measurements(compose_cfg, compose_train, t
     ("evaluation.horizons=[6,3]", "evaluation.horizons"),
     ("generation.episodes=[2]", "generation.episodes"),
     ("seeds=0", "seeds"),
+    ("timing.rounds=0", "timing.rounds"),
 ])
 def test_bad_settings_name_themselves(compose_cfg, compose_train, tmp_path, override, message):
     with pytest.raises(OGBenchInputError, match=message):

@@ -25,10 +25,11 @@ seeds: 3
 threads: null             # torch threads (null: torch's default)
 pipeline_overrides: []    # pipeline.yaml overrides for every cell (e.g. "size=paper", 'overrides.hilp=["train.steps=50000"]')
 results: ["results/**/results.json"]   # committed runs: how much of the time limit each method's episodes used
-timing: {warmup_steps: 3, timed_steps: 20, timed_rounds: 4}
+timing: {warmup_steps: 3, steps_per_round: 5, rounds: 5}   # every update timed in each round (interleaved); the median round
 evaluation:
   episodes_per_task: 50   # the table's protocol (OGBench: 5 tasks x 50 episodes)
   horizons: [20, 60]      # two short evaluations per method and agent family: seconds per env step and fixed seconds
+  rounds: 2               # interleaved rounds of every evaluation; each horizon's fastest
 generation:
   episodes: [2, 12]       # two runs of each agent family's generator (episodes, + a tenth for val), one worker
   episode_length: null    # null: the task's

@@ -13,15 +13,16 @@ measures one machine in one sitting, so a user can price the table before runnin
 
 What is measured, and what is modelled from it:
 
-- **An update step**, timed as ``recipes/benchmark.py`` times it (the trainer's own step on a
-  synthetic batch of the task's shapes), once per stage and agent family (``point`` / ``ant``):
+- **An update step**, the trainer's own step on a synthetic batch of the task's shapes (as
+  ``recipes/benchmark.py`` times it), once per stage and agent family (``point`` / ``ant``):
   per-task settings change scalars (alpha, discount, goal probabilities), never the networks.
-  Stage cost = ``train.steps`` x seconds per step.
+  Every update is timed in each of several interleaved rounds, so a slow phase of a shared machine
+  falls on all of them alike; the median round counts. Stage cost = ``train.steps`` x seconds per step.
 - **An evaluation**, timed with :func:`~torchrl_ebm.evaluation.evaluate_goal_policy` and the stage's
   untrained policy (:meth:`~torchrl_ebm.agents.Agent.benchmark_policies`) at the protocol's batch
-  (5 tasks x ``episodes_per_task`` rows), for two short horizons: their difference gives the seconds
-  per env step (policy call and env step, per row), the rest is the fixed cost (env creation,
-  resets). A full evaluation runs 5 x N x T x f env steps, T the task's episode length and f the
+  (5 tasks x ``episodes_per_task`` rows), for two short horizons (each horizon's fastest of a few
+  interleaved rounds): their difference gives the seconds per env step (policy call and env step,
+  per row), the rest is the fixed cost (env creation, resets). A full evaluation runs 5 x N x T x f env steps, T the task's episode length and f the
   fraction of them that the committed runs of this method on this task ran (episodes stop at their
   goal; ``results``), or f = 1 (every episode to its time limit: an upper bound) without one. The
   untrained policy's rows all keep running, so the per-row rate is the full batch's; as episodes
@@ -40,6 +41,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import statistics
 import tempfile
 import time
 from collections import defaultdict
@@ -48,15 +50,17 @@ from glob import glob
 from pathlib import Path
 
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from torchrl_ebm.agents import get_agent
 from torchrl_ebm.data.generation import generate_dataset
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.evaluation import evaluate_goal_policy
 from torchrl_ebm.tasks import get_task
-from torchrl_ebm.trainers.benchmark import bench_update, matmul_peak_gflops
-from torchrl_ebm.trainers.pipeline import agent_chain, stage_overrides
+from torchrl_ebm.trainers.benchmark import matmul_peak_gflops, synthetic_batch
+from torchrl_ebm.trainers.offline import update_step
+from torchrl_ebm.trainers.pipeline import stage_overrides
+from torchrl_ebm.trainers.runtime import autocast
 
 __all__ = ["run_table_cost", "evaluation_fractions", "to_markdown"]
 
@@ -95,18 +99,56 @@ def _agent(stage_cfg: DictConfig):
     return cls.for_benchmark(cls.make_config(stage_cfg.agent), stage_cfg.task, stage_cfg.size)
 
 
-def _time_evaluation(policy, task: str, episodes: int, horizons: tuple[int, int]) -> dict:
-    """Fixed seconds and seconds per env step of a batched evaluation (two horizons' difference)."""
-    runs = [evaluate_goal_policy(policy, task, episodes_per_task=episodes, max_episode_steps=int(h), progress=False)
-            for h in horizons]
-    (s1, n1), (s2, n2) = [(r["seconds"], r["env_steps"]) for r in runs]
-    if n2 > n1 and s2 > s1:
-        rate = (s2 - s1) / (n2 - n1)
-        fixed = max(0.0, s1 - rate * n1)
-    else:  # a burst or episodes ending at once: no fixed part
-        rate, fixed = s2 / max(n2, 1), 0.0
-    return {"seconds_per_env_step": rate, "fixed_seconds": fixed, "horizons": list(horizons),
-            "env_steps": [n1, n2], "seconds": [s1, s2]}
+def _time_evaluations(policies: dict[str, tuple], episodes: int, horizons: tuple[int, int], rounds: int,
+                      log) -> dict[str, dict]:
+    """``{key: fixed seconds and seconds per env step}`` of batched evaluations, ``key -> (policy, task)``:
+    every key at both horizons, in ``rounds`` interleaved rounds; each horizon's fastest round (a
+    neighbour's burst can only lengthen one), then the two horizons' difference."""
+    best: dict[str, list] = {k: [None, None] for k in policies}
+    for r in range(int(rounds)):
+        for key, (policy, task) in policies.items():
+            log(f"  evaluation {key} (round {r + 1}/{rounds})")
+            for i, h in enumerate(horizons):
+                out = evaluate_goal_policy(policy, task, episodes_per_task=episodes, max_episode_steps=int(h),
+                                           progress=False)
+                if best[key][i] is None or out["seconds"] < best[key][i][0]:
+                    best[key][i] = (out["seconds"], out["env_steps"])
+    res = {}
+    for key, ((s1, n1), (s2, n2)) in best.items():
+        if n2 > n1 and s2 > s1:
+            rate = (s2 - s1) / (n2 - n1)
+            fixed = max(0.0, s1 - rate * n1)
+        else:  # episodes ending at once, or a burst in the short run: no fixed part
+            rate, fixed = s2 / max(n2, 1), 0.0
+        res[key] = {"seconds_per_env_step": rate, "fixed_seconds": fixed, "horizons": list(horizons),
+                    "env_steps": [n1, n2], "seconds": [s1, s2], "measured_on": policies[key][1]}
+    return res
+
+
+def _time_updates(stage_cfgs: dict[str, DictConfig], warmup: int, steps: int, rounds: int, log) -> dict[str, dict]:
+    """``{key: seconds per step}`` of each stage config's update (the trainer's own step on a synthetic
+    batch, as ``recipes/benchmark.py`` times it): every update warmed up, then ``rounds`` interleaved
+    rounds of ``steps`` steps each (a slower phase of a shared machine falls on every update alike);
+    the median round."""
+    fns = {}
+    for key, scfg in stage_cfgs.items():
+        log(f"  building and warming up the {key} update")
+        agent = _agent(scfg)
+        update = update_step(agent, agent.make_optimizer(), autocast(str(scfg.train.precision), torch.device("cpu"),
+                                                                     warn=False))
+        batch = synthetic_batch(scfg.task, int(scfg.train.batch_size))
+        fns[key] = (lambda u, b: lambda: u(b.clone()))(update, batch)
+        for _ in range(int(warmup)):
+            fns[key]()
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for r in range(int(rounds)):
+        log(f"  update round {r + 1}/{rounds}")
+        for key, fn in fns.items():
+            start = time.perf_counter()
+            for _ in range(int(steps)):
+                fn()
+            times[key].append((time.perf_counter() - start) / int(steps))
+    return {k: {"seconds_per_step": statistics.median(v), "rounds": v} for k, v in times.items()}
 
 
 def _time_generation(task, episodes: tuple[int, int], episode_length: int | None) -> dict:
@@ -155,6 +197,10 @@ def _check(cfg: DictConfig) -> None:
     if int(cfg.seeds) < 1 or int(cfg.evaluation.episodes_per_task) < 1:
         raise OGBenchInputError(f"seeds and evaluation.episodes_per_task must be >= 1, got {cfg.seeds} and "
                                 f"{cfg.evaluation.episodes_per_task}")
+    for field in ("timing.steps_per_round", "timing.rounds", "evaluation.rounds"):
+        group, key = field.split(".")
+        if int(cfg[group][key]) < 1:
+            raise OGBenchInputError(f"{field} must be >= 1, got {cfg[group][key]}")
     h = list(cfg.evaluation.horizons)
     if len(h) != 2 or not 0 < int(h[0]) < int(h[1]):
         raise OGBenchInputError(f"evaluation.horizons must be two increasing positive step counts, got {h}")
@@ -163,61 +209,76 @@ def _check(cfg: DictConfig) -> None:
 def run_table_cost(cfg: DictConfig, compose_pipeline: Callable[[list[str]], DictConfig],
                    compose_stage: Callable[[list[str]], DictConfig], progress: bool = True) -> dict:
     """Measures and totals the table's cost (module docstring); ``compose_pipeline(overrides)`` gives the
-    pipeline config (``pipeline.yaml``), ``compose_stage(overrides)`` a stage's (``train.yaml``)."""
+    pipeline config (``pipeline.yaml``), ``compose_stage(overrides)`` a stage's (``train.yaml``).
+
+    Every stage config is composed first; then the generators, the updates and the evaluations are
+    timed, each kind in interleaved rounds; then every cell is priced from those measurements."""
     _check(cfg)
     if cfg.threads:
         torch.set_num_threads(int(cfg.threads))
-    timing = OmegaConf.create({"warmup_steps": int(cfg.timing.warmup_steps), "timed_steps": int(cfg.timing.timed_steps),
-                               "timed_rounds": int(cfg.timing.timed_rounds)})
-    fractions = evaluation_fractions(list(cfg.results or []))
-    peak = matmul_peak_gflops()
-    updates, evaluations, generation = {}, {}, {}
-    cells, stage_costs, dataset_costs = {}, {}, {}
+    threads = torch.get_num_threads()
     log = print if progress else (lambda *a, **k: None)
+    fractions = evaluation_fractions(list(cfg.results or []))
+    # 1. the cells' stages, as the pipeline composes them (a stage two methods share, once per task)
+    chains, stage_cfgs = {}, {}
     for task_name in cfg.tasks:
         task = get_task(task_name)
-        family = task.agent
-        if family not in generation:
-            log(f"timing the {family} generator ({task.name}) ...")
-            generation[family] = _time_generation(task, cfg.generation.episodes, cfg.generation.episode_length)
-        transitions, workers = _dataset_transitions(task)
-        dataset_costs[task.name] = {"transitions": transitions, "workers": workers,
-                                    "seconds": generation[family]["seconds_per_transition"] * transitions / workers}
         for method in cfg.methods:
             pipe = compose_pipeline([f"task={task.name}", f"agent={method}", *list(cfg.pipeline_overrides or [])])
-            cell = {"stages": {}, "seconds": 0.0}
+            chains[(task.name, method)] = list(stage_overrides(pipe, "/nonexistent-run"))
             for stage, overrides in stage_overrides(pipe, "/nonexistent-run").items():
-                if (task.name, stage) not in stage_costs:
-                    scfg = compose_stage(overrides)
-                    key = f"{stage}/{family}"
-                    if key not in updates:
-                        log(f"timing the {stage} update ({family}) ...")
-                        updates[key] = {"seconds_per_step": 1.0 / bench_update(scfg, timing, str(scfg.train.precision))[
-                            "steps_per_second"]}
-                    n_evals = _evaluations(scfg)
-                    entry = {"steps": int(scfg.train.steps), "train_seconds": int(scfg.train.steps)
-                             * updates[key]["seconds_per_step"], "evaluations": n_evals, "methods": {}}
-                    agent = _agent(scfg).eval()
-                    for name, policy in agent.benchmark_policies():
-                        ekey = f"{name}/{family}"
-                        if ekey not in evaluations:
-                            log(f"timing the {name} evaluation ({family}) ...")
-                            evaluations[ekey] = _time_evaluation(policy, task.name,
-                                                                 int(cfg.evaluation.episodes_per_task),
-                                                                 tuple(cfg.evaluation.horizons))
-                        measured = fractions.get((task.name, name))
-                        f = sum(measured) / len(measured) if measured else 1.0
-                        e = evaluations[ekey]
-                        steps = NUM_EVAL_TASKS * int(cfg.evaluation.episodes_per_task) * task.eval_episode_length * f
-                        one = e["fixed_seconds"] + e["seconds_per_env_step"] * steps
-                        entry["methods"][name] = {"fraction_of_time_limit": f, "fraction_from_runs": len(measured or []),
-                                                  "seconds_per_evaluation": one, "seconds": n_evals * one}
-                    entry["eval_seconds"] = sum(m["seconds"] for m in entry["methods"].values())
-                    entry["seconds"] = entry["train_seconds"] + entry["eval_seconds"]
-                    stage_costs[(task.name, stage)] = entry
-                cell["stages"][stage] = stage_costs[(task.name, stage)]["seconds"]
-                cell["seconds"] += cell["stages"][stage]
-            cells[f"{task.name}/{method}"] = cell
+                if (task.name, stage) not in stage_cfgs:
+                    stage_cfgs[(task.name, stage)] = compose_stage(overrides)
+    # 2. the measurements: per agent family (point / ant), each stage's update and each method's evaluation
+    update_cfgs, eval_policies, names = {}, {}, {}
+    for (task_name, stage), scfg in stage_cfgs.items():
+        family = get_task(task_name).agent
+        update_cfgs.setdefault(f"{stage}/{family}", scfg)
+        agent = _agent(scfg).eval()
+        names[(task_name, stage)] = []
+        for name, policy in agent.benchmark_policies():
+            names[(task_name, stage)].append(name)
+            eval_policies.setdefault(f"{name}/{family}", (policy, task_name))
+    peak = matmul_peak_gflops()
+    generation = {}
+    for task_name in cfg.tasks:
+        family = get_task(task_name).agent
+        if family not in generation:
+            log(f"timing the {family} generator ({task_name})")
+            generation[family] = _time_generation(task_name, cfg.generation.episodes, cfg.generation.episode_length)
+    torch.set_num_threads(threads)  # (the generator keeps it; belt and braces)
+    log(f"timing {len(update_cfgs)} updates")
+    updates = _time_updates(update_cfgs, cfg.timing.warmup_steps, cfg.timing.steps_per_round, cfg.timing.rounds, log)
+    log(f"timing {len(eval_policies)} evaluations")
+    evaluations = _time_evaluations(eval_policies, int(cfg.evaluation.episodes_per_task), tuple(cfg.evaluation.horizons),
+                                    int(cfg.evaluation.rounds), log)
+    peak_after = matmul_peak_gflops()
+    # 3. the prices
+    episodes = int(cfg.evaluation.episodes_per_task)
+    stage_costs, dataset_costs, cells = {}, {}, {}
+    for (task_name, stage), scfg in stage_cfgs.items():
+        task, family = get_task(task_name), get_task(task_name).agent
+        n_evals = _evaluations(scfg)
+        entry = {"steps": int(scfg.train.steps), "evaluations": n_evals, "methods": {},
+                 "train_seconds": int(scfg.train.steps) * updates[f"{stage}/{family}"]["seconds_per_step"]}
+        for name in names[(task_name, stage)]:
+            measured = fractions.get((task.name, name))
+            f = sum(measured) / len(measured) if measured else 1.0
+            e = evaluations[f"{name}/{family}"]
+            one = e["fixed_seconds"] + e["seconds_per_env_step"] * NUM_EVAL_TASKS * episodes * task.eval_episode_length * f
+            entry["methods"][name] = {"fraction_of_time_limit": f, "fraction_from_runs": len(measured or []),
+                                      "seconds_per_evaluation": one, "seconds": n_evals * one}
+        entry["eval_seconds"] = sum(m["seconds"] for m in entry["methods"].values())
+        entry["seconds"] = entry["train_seconds"] + entry["eval_seconds"]
+        stage_costs[(task_name, stage)] = entry
+    for task_name in cfg.tasks:
+        task = get_task(task_name)
+        transitions, workers = _dataset_transitions(task)
+        dataset_costs[task.name] = {"transitions": transitions, "workers": workers,
+                                    "seconds": generation[task.agent]["seconds_per_transition"] * transitions / workers}
+    for (task_name, method), chain in chains.items():
+        stages = {stage: stage_costs[(task_name, stage)]["seconds"] for stage in chain}
+        cells[f"{task_name}/{method}"] = {"stages": stages, "seconds": sum(stages.values())}
     seeds = int(cfg.seeds)
     parts: dict[str, float] = defaultdict(float)
     for (task_name, stage), e in stage_costs.items():
@@ -228,10 +289,10 @@ def run_table_cost(cfg: DictConfig, compose_pipeline: Callable[[list[str]], Dict
     total = sum(parts.values())
     return {
         "machine": {"platform": platform.platform(), "processor": platform.processor(), "cores": os.cpu_count(),
-                    "torch_threads": torch.get_num_threads(), "torch": torch.__version__},
-        "matmul_peak_gflops": peak, "matmul_peak_gflops_after": matmul_peak_gflops(),
-        "size": str(compose_pipeline([f"task={cfg.tasks[0]}", *list(cfg.pipeline_overrides or [])]).size.name),
-        "seeds": seeds, "episodes_per_task": int(cfg.evaluation.episodes_per_task), "tasks": list(cfg.tasks),
+                    "torch_threads": threads, "torch": torch.__version__},
+        "matmul_peak_gflops": peak, "matmul_peak_gflops_after": peak_after,
+        "size": str(next(iter(stage_cfgs.values())).size.name),
+        "seeds": seeds, "episodes_per_task": episodes, "tasks": [get_task(t).name for t in cfg.tasks],
         "methods": list(cfg.methods),
         "measured": {"updates": updates, "evaluations": evaluations, "generation": generation},
         "datasets": dataset_costs,
@@ -274,7 +335,7 @@ def to_markdown(res: dict) -> str:
     upper = defaultdict(list)
     for key, e in res["stages"].items():
         for name, x in e["methods"].items():
-            if not x["fraction_from_runs"]:
+            if not x["fraction_from_runs"] and name not in upper[key.split("/")[0]]:
                 upper[key.split("/")[0]].append(name)
     if upper:
         lines += ["", "Evaluations priced at the time limit (no committed run of the method on the task: an upper "
