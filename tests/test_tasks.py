@@ -39,3 +39,22 @@ def test_official_flags():
 def test_unknown_task_names_raise(bad):
     with pytest.raises(OGBenchInputError, match="task"):
         get_task(bad)
+
+
+@pytest.mark.parametrize("name", ["pointmaze-medium-navigate", "antmaze-medium-navigate"])
+def test_making_an_env_leaves_no_descriptor_and_no_file(name, tmp_path, monkeypatch):
+    """OGBench's MazeEnv leaks mkstemp's descriptor and its maze .xml; make_gym_env closes and removes them."""
+    import os
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # the xml files land here
+    task = get_task(name)
+    fds = len(os.listdir("/proc/self/fd"))
+    envs = [task.make_gym_env() for _ in range(3)]
+    for env in envs:  # the model was read: the envs run without their file
+        env.reset(seed=0)
+        env.step(env.action_space.sample())
+        env.close()
+    assert list(tmp_path.iterdir()) == []
+    assert len(os.listdir("/proc/self/fd")) <= fds
+    assert tempfile.mkstemp.__module__ == "tempfile"  # the stand-in is gone

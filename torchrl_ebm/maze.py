@@ -190,7 +190,10 @@ def maze_layout(maze: str) -> MazeLayout:
 
     if maze not in MAZES:
         raise OGBenchInputError(f"unknown maze {maze!r}: expected one of {MAZES}")
-    env = gymnasium.make(f"pointmaze-{maze}-v0")
+    from torchrl_ebm.tasks import _maze_xml_files_removed
+
+    with _maze_xml_files_removed():  # (OGBench leaks a descriptor and a file per env)
+        env = gymnasium.make(f"pointmaze-{maze}-v0")
     try:
         base = env.unwrapped
         return MazeLayout(base.maze_map, maze_unit=base._maze_unit, offset=base._offset_x, offset_y=base._offset_y)

@@ -7,6 +7,9 @@ collection settings (``data_gen_scripts/commands.sh``) and environment constants
 """
 from __future__ import annotations
 
+import contextlib
+import os
+import tempfile
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -122,7 +125,8 @@ class OGBenchTask:
 
         import ogbench  # noqa: F401  (registers the locomaze envs)
 
-        return gymnasium.make(self.env_id, **kwargs)
+        with _maze_xml_files_removed():
+            return gymnasium.make(self.env_id, **kwargs)
 
     def layout(self):
         """The :class:`~torchrl_ebm.maze.MazeLayout` of the task's maze."""
@@ -193,6 +197,32 @@ class GymRoboticsTask(OGBenchTask):
 
     def layout(self):
         return _gym_robotics_layout(self.env_name)
+
+
+@contextlib.contextmanager
+def _maze_xml_files_removed():
+    """OGBench's ``MazeEnv.__init__`` writes its maze model to ``tempfile.mkstemp(suffix=".xml")`` and
+    neither closes the descriptor nor removes the file: one of each per env, so a 250-episode
+    evaluation leaves 250 open descriptors and 250 files in the temp folder, and a long process (a
+    sweep, ``recipes/table_cost.py``) runs out of descriptors. While an env is built here, ``mkstemp``
+    closes its descriptor at once (OGBench writes the file by name), and the files are removed once
+    the env exists (MuJoCo has read the model by then). Built in the calling thread only."""
+    made, real = [], tempfile.mkstemp
+
+    def mkstemp(*args, **kwargs):
+        fd, path = real(*args, **kwargs)
+        os.close(fd)
+        made.append(path)
+        return fd, path
+
+    tempfile.mkstemp = mkstemp
+    try:
+        yield
+    finally:
+        tempfile.mkstemp = real
+        for path in made:
+            with contextlib.suppress(OSError):
+                os.remove(path)
 
 
 @lru_cache(maxsize=None)

@@ -91,7 +91,10 @@ def register_gym_robotics_mazes(name: str) -> str:
 def _ogbench_task_infos(maze: str, maze_map: np.ndarray) -> list[dict]:
     import ogbench  # noqa: F401  (registers the locomaze envs)
 
-    env = gymnasium.make(f"pointmaze-{maze}-v0")
+    from torchrl_ebm.tasks import _maze_xml_files_removed
+
+    with _maze_xml_files_removed():  # (OGBench leaks a descriptor and a file per env)
+        env = gymnasium.make(f"pointmaze-{maze}-v0")
     try:
         base = env.unwrapped
         if not np.array_equal(np.asarray(base.maze_map), maze_map):

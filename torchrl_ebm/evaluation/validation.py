@@ -32,7 +32,10 @@ def evaluation_cell_pairs(maze: str) -> tuple[tuple[tuple[int, int], tuple[int, 
 
     if maze not in MAZES:
         raise OGBenchInputError(f"unknown maze {maze!r}: expected one of {MAZES}")
-    env = gymnasium.make(f"pointmaze-{maze}-v0")
+    from torchrl_ebm.tasks import _maze_xml_files_removed
+
+    with _maze_xml_files_removed():  # (OGBench leaks a descriptor and a file per env)
+        env = gymnasium.make(f"pointmaze-{maze}-v0")
     try:
         return tuple((tuple(map(int, t["init_ij"])), tuple(map(int, t["goal_ij"]))) for t in env.unwrapped.task_infos)
     finally:
