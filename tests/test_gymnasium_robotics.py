@@ -124,8 +124,13 @@ def test_generator_collects_navigate_data_with_the_point_mass_oracle(tmp_path):
     assert meta["env_source"] == "gymnasium-robotics" and meta["official_ogbench_dataset"] is False
 
 
-def test_ant_maze_env_and_its_generator_needs_an_expert(tmp_path):
+def test_ant_maze_env_and_its_generator_needs_an_expert(tmp_path, monkeypatch):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
     env = make_ogbench_env("AntMaze_Medium-v5", task_id=1, seed=0)
+    assert list((tmp_path / "tmp").iterdir()) == []  # gymnasium-robotics' maze file, removed once read
     td = env.rollout(5)
     assert td["observation"].shape == (5, 29) and td["goal"].shape == (5, 29)
     assert td["next", "observation"][-1, 2] > 0  # the torso stands above the floor

@@ -105,6 +105,21 @@ def _ogbench_task_infos(maze: str, maze_map: np.ndarray) -> list[dict]:
         env.close()
 
 
+def _remove_maze_file(path: str | None) -> None:
+    """gymnasium-robotics' maze envs write their model to ``<temp folder>/ant_maze<time>.xml`` (the
+    point maze likewise) and leave it there; MuJoCo has read it once the env exists."""
+    import os
+    import re
+    import tempfile
+
+    if path and os.path.dirname(os.path.abspath(path)) == os.path.abspath(tempfile.gettempdir()) and re.fullmatch(
+            r"(ant|point)_maze[0-9.e+-]+\.xml", os.path.basename(path)):
+        try:
+            os.remove(path)
+        except OSError:
+            pass
+
+
 class GymRoboticsMazeEnv(gymnasium.Env):
     """A gymnasium-robotics maze with OGBench's ``MazeEnv`` interface (see the module docstring).
 
@@ -130,6 +145,7 @@ class GymRoboticsMazeEnv(gymnasium.Env):
             kwargs["include_cfrc_ext_in_observation"] = False  # OGBench's 29-D ant state, no contact forces
         self._inner = gymnasium.make(env_name, **kwargs).unwrapped
         self._loco = self._inner.point_env if self.agent == "point" else self._inner.ant_env
+        _remove_maze_file(getattr(self._loco, "fullpath", None))
         maze = self._inner.maze
         self.maze_map = np.asarray(maze.maze_map, dtype=np.int64)
         self._maze_unit = float(maze.maze_size_scaling)
