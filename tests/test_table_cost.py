@@ -4,10 +4,12 @@ from __future__ import annotations
 import json
 
 import pytest
+import torch
 
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.tasks import get_task
-from torchrl_ebm.trainers.table_cost import evaluation_fractions, run_table_cost, to_markdown
+from torchrl_ebm.trainers.table_cost import evaluation_fractions, linear_fit, measurement_family, \
+    run_table_cost, to_markdown
 
 TASK = "pointmaze-medium-navigate"
 
@@ -24,10 +26,11 @@ def _cfg(compose_cfg, tmp_path, *extra):
     return cfg
 
 
-def _fake_run(path, method, env_steps, episodes=2, wall=False):
+def _fake_run(path, method, env_steps, episodes=2, wall=False, size="tiny", max_steps=None):
     path.parent.mkdir(parents=True, exist_ok=True)
-    res = {"task": TASK, "seed": 0, "final": {method: {"per_task": {f"task{i}": 0.5 for i in range(1, 6)},
-                                                       "episodes_per_task": episodes, "env_steps": env_steps}}}
+    res = {"task": TASK, "seed": 0, "size": size, "config": {"eval": {"max_episode_steps": max_steps}},
+           "final": {method: {"per_task": {f"task{i}": 0.5 for i in range(1, 6)}, "episodes_per_task": episodes,
+                              "env_steps": env_steps}}}
     if wall:
         res["wall_seconds"] = {"dataset": 0.0}
     path.write_text(json.dumps(res))
@@ -37,15 +40,39 @@ def test_evaluation_fractions_read_env_steps_over_the_time_limit(tmp_path):
     _fake_run(tmp_path / "a" / "results.json", "gcbc", env_steps=2500)
     _fake_run(tmp_path / "b" / "results.json", "gcbc", env_steps=5000)
     _fake_run(tmp_path / "c" / "results.json", "gcbc", env_steps=9999, wall=True)  # a pipeline summary: skipped
+    _fake_run(tmp_path / "d" / "results.json", "gcbc", env_steps=9999, size="paper")  # another size: skipped
+    _fake_run(tmp_path / "e" / "results.json", "qrl", env_steps=250, max_steps=100)  # evaluated at 100 steps
+    (tmp_path / "f").mkdir()
+    (tmp_path / "f" / "results.json").write_text("[1, 2]")  # not a results file: skipped
     limit = 5 * 2 * get_task(TASK).eval_episode_length  # 5 tasks x 2 episodes x 1000 steps
-    out = evaluation_fractions([f"{tmp_path}/**/results.json", f"{tmp_path}/a/results.json"])  # a file once
-    assert out == {(TASK, "gcbc"): [2500 / limit, 5000 / limit]}
+    out = evaluation_fractions([f"{tmp_path}/**/results.json", f"{tmp_path}/./a/results.json"], size="tiny")
+    assert out == {(TASK, "gcbc"): [2500 / limit, 5000 / limit], (TASK, "qrl"): [250 / 1000]}  # a file once
+
+
+def test_linear_fit_recovers_rate_and_fixed_part():
+    assert linear_fit(100, 3.0 + 0.01 * 100, 300, 3.0 + 0.01 * 300) == pytest.approx((0.01, 3.0))
+    assert linear_fit(100, 5.0, 300, 4.0) == (4.0 / 300, 0.0)  # the long run was faster: no fixed part
+    assert linear_fit(100, 1.0, 300, 4.0)[1] == 0.0  # never a negative fixed part
+
+
+def test_measurements_are_shared_within_an_env_family():
+    assert measurement_family("pointmaze-giant-stitch") == measurement_family("pointmaze-medium-navigate") == "point"
+    assert measurement_family("antmaze-large-explore") == "ant"
+    assert measurement_family("PointMaze_Medium-v3") != "point"  # gymnasium-robotics: 4-D observations
 
 
 def test_the_table_is_priced_from_its_measurements(compose_cfg, compose_train, tmp_path):
     _fake_run(tmp_path / "runs" / "results.json", "gcbc", env_steps=2500)
     cfg = _cfg(compose_cfg, tmp_path)
-    res = run_table_cost(cfg, lambda o: compose_cfg("pipeline", o), compose_train, progress=False)
+    threads, state = torch.get_num_threads(), torch.random.get_rng_state()
+    torch.set_num_threads(2)
+    try:
+        res = run_table_cost(cfg, lambda o: compose_cfg("pipeline", o), compose_train, progress=False)
+        assert torch.get_num_threads() == 2  # the caller's threads back (the run used threads=1)
+    finally:
+        torch.set_num_threads(threads)
+    assert res["machine"]["torch_threads"] == 1
+    assert torch.equal(torch.random.get_rng_state(), state)  # the caller's random stream untouched
     m, stages, seeds = res["measured"], res["stages"], 2
     assert set(stages) == {f"{TASK}/{s}" for s in ("gcbc", "hilp", "ebm", "ebm_paper")}  # HILP once, for two methods
     assert set(m["evaluations"]) == {"gcbc/point", "hilp/point", "hilp_plan/point", "ebm/point", "ebm_paper/point"}
@@ -80,6 +107,17 @@ def test_the_table_is_priced_from_its_measurements(compose_cfg, compose_train, t
     assert "| pointmaze-medium-navigate |" in md and "upper bound" in md and "ebm_paper" in md
 
 
+def test_intermediate_evaluations_are_priced(compose_cfg, compose_train, tmp_path):
+    cfg = _cfg(compose_cfg, tmp_path, "methods=[gcbc]", "seeds=1")
+    cfg.pipeline_overrides = ["size=tiny", 'overrides.gcbc=["eval.interval=5","eval.max_episode_steps=300"]']
+    res = run_table_cost(cfg, lambda o: compose_cfg("pipeline", o), compose_train, progress=False)
+    e, ev = res["stages"][f"{TASK}/gcbc"], res["measured"]["evaluations"]["gcbc/point"]
+    assert e["evaluations"] == 4  # at steps 5, 10, 15 and the end (20)
+    one = ev["fixed_seconds"] + ev["seconds_per_env_step"] * 5 * 2 * 300  # the stage's 300-step limit
+    assert e["methods"]["gcbc"]["seconds_per_evaluation"] == pytest.approx(one)
+    assert e["methods"]["gcbc"]["seconds"] == pytest.approx(4 * one)
+
+
 @pytest.mark.parametrize("override, message", [
     ("methods=[nope]", "nope"),
     ("tasks=[pointmaze-tiny-navigate]", "tiny"),
@@ -87,8 +125,23 @@ def test_the_table_is_priced_from_its_measurements(compose_cfg, compose_train, t
     ("generation.episodes=[2]", "generation.episodes"),
     ("seeds=0", "seeds"),
     ("timing.rounds=0", "timing.rounds"),
+    ("timing.warmup_steps=-1", "warmup_steps"),
+    ("threads=0", "threads"),
+    ("evaluation.horizons=[3,6.5]", "evaluation.horizons"),
+    ("methods=[gcbc,gcbc]", "more than once"),
+    ("tasks=[pointmaze-medium-navigate,pointmaze-medium-navigate-v0]", "more than once"),
+    ("pipeline_overrides", "pipeline_overrides"),  # (set below: a cell's seed)
 ])
 def test_bad_settings_name_themselves(compose_cfg, compose_train, tmp_path, override, message):
+    cfg = _cfg(compose_cfg, tmp_path, *([] if override == "pipeline_overrides" else [override]))
+    if override == "pipeline_overrides":
+        cfg.pipeline_overrides = ["size=tiny", "seed=3"]
     with pytest.raises(OGBenchInputError, match=message):
-        run_table_cost(_cfg(compose_cfg, tmp_path, override), lambda o: compose_cfg("pipeline", o), compose_train,
-                       progress=False)
+        run_table_cost(cfg, lambda o: compose_cfg("pipeline", o), compose_train, progress=False)
+
+
+def test_a_device_override_is_refused(compose_cfg, compose_train, tmp_path):
+    cfg = _cfg(compose_cfg, tmp_path, "methods=[gcbc]")
+    cfg.pipeline_overrides = ["size=tiny", "device=cuda"]
+    with pytest.raises(OGBenchInputError, match="device=cuda"):
+        run_table_cost(cfg, lambda o: compose_cfg("pipeline", o), compose_train, progress=False)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -199,30 +200,43 @@ class GymRoboticsTask(OGBenchTask):
         return _gym_robotics_layout(self.env_name)
 
 
+_MKSTEMP_LOCK = threading.RLock()
+_MKSTEMP_ACTIVE = threading.local()
+
+
 @contextlib.contextmanager
 def _maze_xml_files_removed():
     """OGBench's ``MazeEnv.__init__`` writes its maze model to ``tempfile.mkstemp(suffix=".xml")`` and
     neither closes the descriptor nor removes the file: one of each per env, so a 250-episode
     evaluation leaves 250 open descriptors and 250 files in the temp folder, and a long process (a
-    sweep, ``recipes/table_cost.py``) runs out of descriptors. While an env is built here, ``mkstemp``
-    closes its descriptor at once (OGBench writes the file by name), and the files are removed once
-    the env exists (MuJoCo has read the model by then). Built in the calling thread only."""
-    made, real = [], tempfile.mkstemp
-
-    def mkstemp(*args, **kwargs):
-        fd, path = real(*args, **kwargs)
-        os.close(fd)
-        made.append(path)
-        return fd, path
-
-    tempfile.mkstemp = mkstemp
-    try:
+    sweep, ``recipes/table_cost.py``) runs out of descriptors. While an env is built here, the
+    ``.xml`` files that this thread's ``mkstemp`` calls make are recorded (other threads' calls and other
+    suffixes pass through untouched); when the env exists (MuJoCo has read the model), their
+    descriptors are closed and the files removed. Env construction is serialised by a lock; a nested
+    use does nothing more than the outer one."""
+    if getattr(_MKSTEMP_ACTIVE, "on", False):  # nested: the outer context records and removes
         yield
-    finally:
-        tempfile.mkstemp = real
-        for path in made:
-            with contextlib.suppress(OSError):
-                os.remove(path)
+        return
+    owner, made = threading.get_ident(), []
+    with _MKSTEMP_LOCK:
+        real = tempfile.mkstemp
+
+        def mkstemp(*args, **kwargs):
+            fd, path = real(*args, **kwargs)
+            if threading.get_ident() == owner and str(path).endswith(".xml"):
+                made.append((fd, path))
+            return fd, path
+
+        tempfile.mkstemp, _MKSTEMP_ACTIVE.on = mkstemp, True
+        try:
+            yield
+        finally:
+            tempfile.mkstemp, _MKSTEMP_ACTIVE.on = real, False
+            for fd, path in made:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+                with contextlib.suppress(OSError):
+                    os.remove(path)
 
 
 @lru_cache(maxsize=None)

@@ -3,7 +3,7 @@
 # the pipeline's own stage configs (pipeline.yaml: steps per stage and task family).
 #   python recipes/table_cost.py                        (writes table_cost.json + table_cost.md in the run dir)
 #   python recipes/table_cost.py 'tasks=[pointmaze-giant-navigate]' 'methods=[ebm]' seeds=5
-#   python recipes/table_cost.py 'pipeline_overrides=["size=paper","device=cuda"]'
+#   python recipes/table_cost.py 'pipeline_overrides=["size=paper"]'     (CPU only: a device override is refused)
 # A speed measurement: run it alone on the machine.
 tasks:                    # the table's 14 OGBench navigation tasks
   - pointmaze-medium-navigate
@@ -27,7 +27,8 @@ pipeline_overrides: []    # pipeline.yaml overrides for every cell (e.g. "size=p
 results: ["results/**/results.json"]   # committed runs: how much of the time limit each method's episodes used
 timing: {warmup_steps: 3, steps_per_round: 5, rounds: 5}   # every update timed in each round (interleaved); the median round
 evaluation:
-  episodes_per_task: 50   # the table's protocol (OGBench: 5 tasks x 50 episodes)
+  episodes_per_task: 50   # the table's protocol (OGBench: 5 tasks x 50 episodes), in place of the stages' own
+                          # eval.episodes_per_task (train.yaml: 20; the table's runs pass 50)
   horizons: [20, 60]      # two short evaluations per method and agent family: seconds per env step and fixed seconds
   rounds: 2               # interleaved rounds of every evaluation; each horizon's fastest
 generation:

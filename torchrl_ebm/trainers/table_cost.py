@@ -18,11 +18,13 @@ What is measured, and what is modelled from it:
   per-task settings change scalars (alpha, discount, goal probabilities), never the networks.
   Every update is timed in each of several interleaved rounds, so a slow phase of a shared machine
   falls on all of them alike; the median round counts. Stage cost = ``train.steps`` x seconds per step.
-- **An evaluation**, timed with :func:`~torchrl_ebm.evaluation.evaluate_goal_policy` and the stage's
-  untrained policy (:meth:`~torchrl_ebm.agents.Agent.benchmark_policies`) at the protocol's batch
-  (5 tasks x ``episodes_per_task`` rows), for two short horizons (each horizon's fastest of a few
-  interleaved rounds): their difference gives the seconds per env step (policy call and env step,
-  per row), the rest is the fixed cost (env creation, resets). A full evaluation runs 5 x N x T x f env steps, T the task's episode length and f the
+- **An evaluation**, the wall time of :func:`~torchrl_ebm.evaluation.evaluate_goal_policy` with the
+  stage's untrained policy (:meth:`~torchrl_ebm.agents.Agent.benchmark_policies`) at the protocol's
+  batch (5 tasks x ``evaluation.episodes_per_task`` rows, in place of the stage's own
+  ``eval.episodes_per_task``), for two short horizons (each horizon's fastest of a few interleaved
+  rounds): their difference gives the seconds per env step (policy call and env step, per row), the
+  rest is the fixed cost (env creation, resets). A full evaluation runs 5 x N x T x f env steps, T the
+  stage's ``eval.max_episode_steps`` (the task's episode length by default) and f the
   fraction of them that the committed runs of this method on this task ran (episodes stop at their
   goal; ``results``), or f = 1 (every episode to its time limit: an upper bound) without one. The
   untrained policy's rows all keep running, so the per-row rate is the full batch's; as episodes
@@ -32,9 +34,14 @@ What is measured, and what is modelled from it:
   the task's transitions (train + val) over the workers ``generate_dataset`` would start
   (``min(cores, 8)`` for a full dataset), assuming collection scales linearly over workers.
 
-Not in it: the energy model's relabelling set-up and basin statistics, HILP's representation
-statistics, figures, validation losses, checkpoints, the dataset's memmap cache, compilation (each
-seconds in the committed runs, against hundreds to thousands for training).
+Measurements are shared per :func:`measurement_family` (OGBench's point and ant mazes; other env
+sources apart): an env step is taken to cost the same in every maze of a family.
+
+Not in it: the replay buffer's sampling and goal relabelling at each training step (the timed update
+reads a ready synthetic batch), the energy model's relabelling set-up and basin statistics, HILP's
+representation statistics, figures, validation losses, checkpoints, the dataset's memmap cache,
+compilation. The committed runs' training times (:func:`~torchrl_ebm.viz.table.costs`) include the
+sampling; compare the two. The machine is the CPU only (a device override is refused).
 """
 from __future__ import annotations
 
@@ -50,10 +57,11 @@ from glob import glob
 from pathlib import Path
 
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from torchrl_ebm.agents import get_agent
 from torchrl_ebm.data.generation import generate_dataset
+from torchrl_ebm.data.generation.generate import default_workers
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.evaluation import evaluate_goal_policy
 from torchrl_ebm.tasks import get_task
@@ -62,64 +70,78 @@ from torchrl_ebm.trainers.offline import update_step
 from torchrl_ebm.trainers.pipeline import stage_overrides
 from torchrl_ebm.trainers.runtime import autocast
 
-__all__ = ["run_table_cost", "evaluation_fractions", "to_markdown"]
+__all__ = ["run_table_cost", "evaluation_fractions", "linear_fit", "measurement_family", "to_markdown"]
 
 NUM_EVAL_TASKS = 5
 
 
-def evaluation_fractions(patterns: list[str]) -> dict[tuple[str, str], list[float]]:
-    """``{(task, method): [f, ...]}`` from results files (``results.json`` of ``train.py`` or the
-    pipeline): f = env steps run / (tasks x episodes per task x the task's episode length), the share
-    of the time limit the evaluation's episodes used. Each file counted once."""
+def evaluation_fractions(patterns: list[str], size: str | None = None) -> dict[tuple[str, str], list[float]]:
+    """``{(task, method): [f, ...]}`` from results files (``results.json`` of ``train.py`` or of a pipeline
+    stage; of ``size`` only, when given): f = env steps run / (tasks x episodes per task x the episode
+    length the run evaluated with), the share of the time limit its episodes used. Each file counted
+    once (by its real path); files that are not results are skipped."""
     out: dict[tuple[str, str], list[float]] = defaultdict(list)
     seen = set()
     for pattern in patterns:
         for path in sorted(glob(str(pattern), recursive=True)):
-            if path in seen:
+            real = os.path.realpath(path)
+            if real in seen:
                 continue
-            seen.add(path)
+            seen.add(real)
             try:
                 res = json.loads(Path(path).read_text())
                 task = get_task(res["task"])
-            except (OSError, ValueError, KeyError, OGBenchInputError):
+                if "wall_seconds" in res or (size is not None and res.get("size") != size):
+                    continue  # a pipeline summary repeats its stage files' evaluations
+                limit_steps = int(((res.get("config") or {}).get("eval") or {}).get("max_episode_steps")
+                                  or task.eval_episode_length)
+                for method, ev in (res.get("final") or {}).items():
+                    if not isinstance(ev, dict) or "env_steps" not in ev or not ev.get("per_task"):
+                        continue
+                    limit = len(ev["per_task"]) * int(ev["episodes_per_task"]) * limit_steps
+                    out[(task.name, method)].append(float(ev["env_steps"]) / limit)
+            except (OSError, ValueError, KeyError, TypeError, AttributeError, OGBenchInputError):
                 continue
-            if "wall_seconds" in res:  # a pipeline summary repeats its stage files' evaluations
-                continue
-            for method, ev in (res.get("final") or {}).items():
-                if not isinstance(ev, dict) or "env_steps" not in ev or "per_task" not in ev:
-                    continue
-                limit = len(ev["per_task"]) * int(ev["episodes_per_task"]) * task.eval_episode_length
-                out[(task.name, method)].append(float(ev["env_steps"]) / limit)
     return dict(out)
 
 
 def _agent(stage_cfg: DictConfig):
-    torch.manual_seed(0)
     cls = get_agent(stage_cfg.agent.name, stage_cfg.agent.get("module"))
-    return cls.for_benchmark(cls.make_config(stage_cfg.agent), stage_cfg.task, stage_cfg.size)
+    with torch.random.fork_rng():  # the caller's random stream is left as it was
+        torch.manual_seed(0)
+        return cls.for_benchmark(cls.make_config(stage_cfg.agent), stage_cfg.task, stage_cfg.size)
+
+
+def linear_fit(n1: float, s1: float, n2: float, s2: float) -> tuple[float, float]:
+    """``(rate, fixed)`` with ``s = fixed + rate * n`` through two timings ``(n1, s1)``, ``(n2, s2)``:
+    the rate from their difference, the fixed part what is left of the first (at least 0). When the
+    longer run is not slower (a burst during the short one, or no more work), ``s2 / n2`` and no fixed part."""
+    if n2 > n1 and s2 > s1:
+        rate = (s2 - s1) / (n2 - n1)
+        return rate, max(0.0, s1 - rate * n1)
+    return s2 / max(n2, 1), 0.0
 
 
 def _time_evaluations(policies: dict[str, tuple], episodes: int, horizons: tuple[int, int], rounds: int,
                       log) -> dict[str, dict]:
     """``{key: fixed seconds and seconds per env step}`` of batched evaluations, ``key -> (policy, task)``:
-    every key at both horizons, in ``rounds`` interleaved rounds; each horizon's fastest round (a
-    neighbour's burst can only lengthen one), then the two horizons' difference."""
+    every key at both horizons, in ``rounds`` interleaved rounds, each call's wall time (the envs'
+    construction included); each horizon's fastest round (a neighbour's burst can only lengthen one),
+    then :func:`linear_fit` of the two."""
     best: dict[str, list] = {k: [None, None] for k in policies}
     for r in range(int(rounds)):
         for key, (policy, task) in policies.items():
             log(f"  evaluation {key} (round {r + 1}/{rounds})")
             for i, h in enumerate(horizons):
+                start = time.perf_counter()
                 out = evaluate_goal_policy(policy, task, episodes_per_task=episodes, max_episode_steps=int(h),
                                            progress=False)
-                if best[key][i] is None or out["seconds"] < best[key][i][0]:
-                    best[key][i] = (out["seconds"], out["env_steps"])
+                seconds = time.perf_counter() - start
+                if best[key][i] is None or seconds < best[key][i][0]:
+                    best[key][i] = (seconds, out["env_steps"])
     res = {}
     for key, ((s1, n1), (s2, n2)) in best.items():
-        if n2 > n1 and s2 > s1:
-            rate = (s2 - s1) / (n2 - n1)
-            fixed = max(0.0, s1 - rate * n1)
-        else:  # episodes ending at once, or a burst in the short run: no fixed part
-            rate, fixed = s2 / max(n2, 1), 0.0
+        rate, fixed = linear_fit(n1, s1, n2, s2)
         res[key] = {"seconds_per_env_step": rate, "fixed_seconds": fixed, "horizons": list(horizons),
                     "env_steps": [n1, n2], "seconds": [s1, s2], "measured_on": policies[key][1]}
     return res
@@ -165,8 +187,8 @@ def _time_generation(task, episodes: tuple[int, int], episode_length: int | None
             meta = json.loads(train_path.with_suffix(".json").read_text())
         runs.append(((int(meta["num_episodes"]) + int(meta["val_episodes"])) * int(meta["episode_length"]), seconds))
     (n1, s1), (n2, s2) = runs
-    rate = (s2 - s1) / (n2 - n1) if s2 > s1 else s2 / n2  # a burst in the first run: no fixed part
-    return {"seconds_per_transition": rate, "fixed_seconds": max(0.0, s1 - rate * n1), "transitions": [n1, n2],
+    rate, fixed = linear_fit(n1, s1, n2, s2)
+    return {"seconds_per_transition": rate, "fixed_seconds": fixed, "transitions": [n1, n2],
             "seconds": [s1, s2], "measured_on": get_task(task).name}
 
 
@@ -174,8 +196,16 @@ def _dataset_transitions(task) -> tuple[int, int]:
     """(train + val transitions of the task's OGBench dataset, collection workers generate_dataset would use)."""
     task = get_task(task)
     n_total = task.num_episodes + task.num_episodes // 10
-    workers = 1 if n_total * (task.episode_length + 1) < 200_000 else min(os.cpu_count() or 1, 8)
-    return n_total * task.episode_length, workers
+    return n_total * task.episode_length, default_workers(n_total * (task.episode_length + 1))
+
+
+def measurement_family(task) -> str:
+    """The key measurements are shared under: the agent (``point`` / ``ant``) for OGBench's mazes, the
+    same with the env source for others (gymnasium-robotics' point maze has 4-D observations and its own
+    physics). Per-task settings change scalars, not networks; an env step's cost is taken as the same
+    for every maze of a family (the simulator is the same; the maze's walls are a few more geoms)."""
+    task = get_task(task)
+    return task.agent if task.source == "ogbench" else f"{task.agent}-{task.source}"
 
 
 def _evaluations(stage_cfg: DictConfig) -> int:
@@ -184,13 +214,44 @@ def _evaluations(stage_cfg: DictConfig) -> int:
     return 1 + (len(range(interval, steps, interval)) if interval > 0 else 0)
 
 
+def _integers(cfg: DictConfig, fields: list[str]) -> dict[str, object]:
+    """``{field: int or [int, ...]}`` of dotted ``fields``; an entry that is not a whole number names itself."""
+
+    def whole(v):
+        if isinstance(v, bool) or not isinstance(v, (int, float, str)) or isinstance(v, float) and not v.is_integer():
+            raise ValueError(v)
+        return int(v)
+
+    out = {}
+    for field in fields:
+        value = OmegaConf.select(cfg, field)
+        try:
+            out[field] = [whole(v) for v in value] if OmegaConf.is_list(value) else whole(value)
+        except (TypeError, ValueError):
+            raise OGBenchInputError(f"{field} must be a whole number (or a list of them), got {value!r}") from None
+    return out
+
+
 def _check(cfg: DictConfig) -> None:
     if not cfg.tasks or not cfg.methods:
         raise OGBenchInputError("table_cost needs at least one task (tasks=[...]) and one method (methods=[...])")
-    for task in cfg.tasks:
-        get_task(task)  # an unknown task names itself
+    names = [get_task(task).name for task in cfg.tasks]  # an unknown task names itself
     for method in cfg.methods:
         get_agent(method)  # an unknown agent names the registered ones
+    for what, values in (("tasks", names), ("methods", list(cfg.methods))):
+        if len(set(values)) != len(values):
+            raise OGBenchInputError(f"{what} lists {sorted({v for v in values if values.count(v) > 1})} more than once")
+    for o in cfg.pipeline_overrides or []:
+        if str(o).split("=", 1)[0].lstrip("+~") in ("task", "agent", "seed"):
+            raise OGBenchInputError(f"pipeline_overrides must not set {o!r}: every cell sets its own task and agent "
+                                    "(tasks=[...], methods=[...]), and the seed does not change a cell's cost")
+    n = _integers(cfg, ["seeds", "timing.warmup_steps", "timing.steps_per_round", "timing.rounds",
+                        "evaluation.episodes_per_task", "evaluation.horizons", "evaluation.rounds",
+                        "generation.episodes"])
+    if cfg.threads is not None and _integers(cfg, ["threads"])["threads"] < 1:
+        raise OGBenchInputError(f"threads must be null (torch's default) or >= 1, got {cfg.threads}")
+    if n["timing.warmup_steps"] < 0:
+        raise OGBenchInputError(f"timing.warmup_steps must be >= 0, got {cfg.timing.warmup_steps}")
     e = list(cfg.generation.episodes)
     if len(e) != 2 or not 0 < int(e[0]) < int(e[1]):
         raise OGBenchInputError(f"generation.episodes must be two increasing positive episode counts, got {e}")
@@ -212,13 +273,23 @@ def run_table_cost(cfg: DictConfig, compose_pipeline: Callable[[list[str]], Dict
     pipeline config (``pipeline.yaml``), ``compose_stage(overrides)`` a stage's (``train.yaml``).
 
     Every stage config is composed first; then the generators, the updates and the evaluations are
-    timed, each kind in interleaved rounds; then every cell is priced from those measurements."""
+    timed (updates and evaluations in interleaved rounds); then every cell is priced from those
+    measurements. The caller's torch thread count and random stream are left as they were."""
     _check(cfg)
-    if cfg.threads:
-        torch.set_num_threads(int(cfg.threads))
+    before = torch.get_num_threads()
+    try:
+        if cfg.threads:
+            torch.set_num_threads(int(cfg.threads))
+        with torch.random.fork_rng():  # the timed steps draw from torch's stream
+            torch.manual_seed(0)
+            return _run_table_cost(cfg, compose_pipeline, compose_stage, progress)
+    finally:
+        torch.set_num_threads(before)
+
+
+def _run_table_cost(cfg, compose_pipeline, compose_stage, progress) -> dict:
     threads = torch.get_num_threads()
     log = print if progress else (lambda *a, **k: None)
-    fractions = evaluation_fractions(list(cfg.results or []))
     # 1. the cells' stages, as the pipeline composes them (a stage two methods share, once per task)
     chains, stage_cfgs = {}, {}
     for task_name in cfg.tasks:
@@ -229,10 +300,16 @@ def run_table_cost(cfg: DictConfig, compose_pipeline: Callable[[list[str]], Dict
             for stage, overrides in stage_overrides(pipe, "/nonexistent-run").items():
                 if (task.name, stage) not in stage_cfgs:
                     stage_cfgs[(task.name, stage)] = compose_stage(overrides)
+    for (task_name, stage), scfg in stage_cfgs.items():
+        if str(scfg.device) != "cpu":
+            raise OGBenchInputError(f"table_cost times on this machine's CPU; the {stage} stage of {task_name} has "
+                                    f"device={scfg.device} (from pipeline_overrides): run it without a device override")
+    size = str(next(iter(stage_cfgs.values())).size.name)
+    fractions = evaluation_fractions(list(cfg.results or []), size=size)
     # 2. the measurements: per agent family (point / ant), each stage's update and each method's evaluation
     update_cfgs, eval_policies, names = {}, {}, {}
     for (task_name, stage), scfg in stage_cfgs.items():
-        family = get_task(task_name).agent
+        family = measurement_family(task_name)
         update_cfgs.setdefault(f"{stage}/{family}", scfg)
         agent = _agent(scfg).eval()
         names[(task_name, stage)] = []
@@ -242,7 +319,7 @@ def run_table_cost(cfg: DictConfig, compose_pipeline: Callable[[list[str]], Dict
     peak = matmul_peak_gflops()
     generation = {}
     for task_name in cfg.tasks:
-        family = get_task(task_name).agent
+        family = measurement_family(task_name)
         if family not in generation:
             log(f"timing the {family} generator ({task_name})")
             generation[family] = _time_generation(task_name, cfg.generation.episodes, cfg.generation.episode_length)
@@ -257,7 +334,7 @@ def run_table_cost(cfg: DictConfig, compose_pipeline: Callable[[list[str]], Dict
     episodes = int(cfg.evaluation.episodes_per_task)
     stage_costs, dataset_costs, cells = {}, {}, {}
     for (task_name, stage), scfg in stage_cfgs.items():
-        task, family = get_task(task_name), get_task(task_name).agent
+        task, family = get_task(task_name), measurement_family(task_name)
         n_evals = _evaluations(scfg)
         entry = {"steps": int(scfg.train.steps), "evaluations": n_evals, "methods": {},
                  "train_seconds": int(scfg.train.steps) * updates[f"{stage}/{family}"]["seconds_per_step"]}
@@ -265,7 +342,8 @@ def run_table_cost(cfg: DictConfig, compose_pipeline: Callable[[list[str]], Dict
             measured = fractions.get((task.name, name))
             f = sum(measured) / len(measured) if measured else 1.0
             e = evaluations[f"{name}/{family}"]
-            one = e["fixed_seconds"] + e["seconds_per_env_step"] * NUM_EVAL_TASKS * episodes * task.eval_episode_length * f
+            limit = int(scfg.eval.max_episode_steps or task.eval_episode_length)
+            one = e["fixed_seconds"] + e["seconds_per_env_step"] * NUM_EVAL_TASKS * episodes * limit * f
             entry["methods"][name] = {"fraction_of_time_limit": f, "fraction_from_runs": len(measured or []),
                                       "seconds_per_evaluation": one, "seconds": n_evals * one}
         entry["eval_seconds"] = sum(m["seconds"] for m in entry["methods"].values())
@@ -275,7 +353,8 @@ def run_table_cost(cfg: DictConfig, compose_pipeline: Callable[[list[str]], Dict
         task = get_task(task_name)
         transitions, workers = _dataset_transitions(task)
         dataset_costs[task.name] = {"transitions": transitions, "workers": workers,
-                                    "seconds": generation[task.agent]["seconds_per_transition"] * transitions / workers}
+                                    "seconds": generation[measurement_family(task)]["seconds_per_transition"]
+                                    * transitions / workers}
     for (task_name, method), chain in chains.items():
         stages = {stage: stage_costs[(task_name, stage)]["seconds"] for stage in chain}
         cells[f"{task_name}/{method}"] = {"stages": stages, "seconds": sum(stages.values())}
@@ -291,7 +370,7 @@ def run_table_cost(cfg: DictConfig, compose_pipeline: Callable[[list[str]], Dict
         "machine": {"platform": platform.platform(), "processor": platform.processor(), "cores": os.cpu_count(),
                     "torch_threads": threads, "torch": torch.__version__},
         "matmul_peak_gflops": peak, "matmul_peak_gflops_after": peak_after,
-        "size": str(next(iter(stage_cfgs.values())).size.name),
+        "size": size,
         "seeds": seeds, "episodes_per_task": episodes, "tasks": [get_task(t).name for t in cfg.tasks],
         "methods": list(cfg.methods),
         "measured": {"updates": updates, "evaluations": evaluations, "generation": generation},

@@ -114,6 +114,12 @@ def _collect_chunk(episode_indices: list[int]) -> list[tuple[int, EpisodeArrays]
 
 
 # --- driver side -------------------------------------------------------------------
+def default_workers(rows: int) -> int:
+    """Collection processes for a dataset of ``rows`` rows when none are asked for: one below 200k rows
+    (worker start-up, seconds, only pays off for real datasets), else every CPU core, at most 8."""
+    return 1 if rows < 200_000 else min(os.cpu_count() or 1, 8)
+
+
 def _atomic_savez(path: Path, arrays: dict[str, np.ndarray]) -> None:
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as f:
@@ -174,7 +180,7 @@ def generate_dataset(
     n_train, n_val = cfg.num_episodes, cfg.num_episodes // 10
     n_total, rows = n_train + n_val, cfg.episode_length + 1
     if workers is None:  # worker start-up (~seconds) only pays off for real datasets
-        workers = 1 if n_total * rows < 200_000 else min(os.cpu_count() or 1, 8)
+        workers = default_workers(n_total * rows)
     workers = max(1, min(int(workers), n_total))
     chunk = max(1, min(16, n_total // (4 * workers) or 1))
     chunks = [list(range(s, min(s + chunk, n_total))) for s in range(0, n_total, chunk)]
