@@ -296,8 +296,9 @@ def _run_table_cost(cfg, compose_pipeline, compose_stage, progress) -> dict:
         task = get_task(task_name)
         for method in cfg.methods:
             pipe = compose_pipeline([f"task={task.name}", f"agent={method}", *list(cfg.pipeline_overrides or [])])
-            chains[(task.name, method)] = list(stage_overrides(pipe, "/nonexistent-run"))
-            for stage, overrides in stage_overrides(pipe, "/nonexistent-run").items():
+            stages = stage_overrides(pipe, "/nonexistent-run")
+            chains[(task.name, method)] = list(stages)
+            for stage, overrides in stages.items():
                 if (task.name, stage) not in stage_cfgs:
                     stage_cfgs[(task.name, stage)] = compose_stage(overrides)
     for (task_name, stage), scfg in stage_cfgs.items():
@@ -310,12 +311,14 @@ def _run_table_cost(cfg, compose_pipeline, compose_stage, progress) -> dict:
     update_cfgs, eval_policies, names = {}, {}, {}
     for (task_name, stage), scfg in stage_cfgs.items():
         family = measurement_family(task_name)
-        update_cfgs.setdefault(f"{stage}/{family}", scfg)
-        agent = _agent(scfg).eval()
-        names[(task_name, stage)] = []
-        for name, policy in agent.benchmark_policies():
-            names[(task_name, stage)].append(name)
-            eval_policies.setdefault(f"{name}/{family}", (policy, task_name))
+        key = f"{stage}/{family}"
+        if key not in update_cfgs:  # one untrained agent per stage and family gives its methods' policies
+            update_cfgs[key] = scfg
+            policies = dict(_agent(scfg).eval().benchmark_policies())
+            names[key] = list(policies)
+            for name, policy in policies.items():
+                eval_policies.setdefault(f"{name}/{family}", (policy, task_name))
+        names[(task_name, stage)] = names[key]
     peak = matmul_peak_gflops()
     generation = {}
     for task_name in cfg.tasks:
