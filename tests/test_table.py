@@ -139,6 +139,11 @@ def test_docs_section_is_regenerated_between_its_markers(tmp_path):
     assert (doc.parent / "figures" / "results_success_per_category.png").read_bytes() == b"png"
     write_docs_section(doc, out, ["results/**/results.json"])  # idempotent
     assert doc.read_text() == text
+    assert "latent_spearman" not in text  # no HILP encoder's figure in out: none linked
+    (out / "latent_spearman.png").write_bytes(b"png2")
+    write_docs_section(doc, out, ["results/**/results.json"])
+    assert "](figures/results_latent_spearman.png)" in doc.read_text()
+    assert (doc.parent / "figures" / "results_latent_spearman.png").read_bytes() == b"png2"
     doc.write_text("no markers")
     with pytest.raises(OGBenchInputError, match="results-table:begin"):
         write_docs_section(doc, out, ["x"])
@@ -152,3 +157,34 @@ def test_table_families_are_ogbench_point_and_ant_mazes_only():
     assert table_family("PointMaze_Medium-v3") is None  # gymnasium-robotics: outside the table and its cost
     cost = {("PointMaze_Medium-v3", "hilp"): [5.0], ("antmaze-medium-navigate", "hilp"): [10.0]}
     assert full_table_cost(cost)["hilp"]["seconds"] == 10.0 * 14 * 3
+
+
+def test_latent_geometry_per_task_from_hilp_runs_and_pipeline_summaries(tmp_path):
+    from torchrl_ebm.viz.table import representation
+
+    def write(name, res):
+        p = tmp_path / name / "results.json"
+        p.parent.mkdir(parents=True)
+        p.write_text(json.dumps(res))
+
+    # a train.py HILP run, a pipeline summary (its HILP stage's Spearman), and a run with no encoder
+    write("a", {"task": "pointmaze-giant-stitch", "seed": 0, "agent": "hilp",
+                "final": {"hilp": {"overall": 0.1}, "latent_maze_correlation": {"spearman": 0.5}}})
+    write("b", {"task": "pointmaze-giant-stitch", "seed": 1, "latent_maze_spearman": 0.7,
+                "evaluation": {"hilp": {"overall": 0.3}, "ebm": {"overall": 0.6}}})
+    write("c", {"task": "pointmaze-medium-navigate", "seed": 0, "agent": "gcbc", "final": {"gcbc": {"overall": 0.2}}})
+    paths = sorted(glob.glob(str(tmp_path / "**" / "results.json"), recursive=True))
+    assert representation(paths) == {"pointmaze-giant-stitch": {0: 0.5, 1: 0.7}}
+    info = table([str(tmp_path / "**" / "results.json")], tmp_path / "out")
+    assert info["spearman"] == {"pointmaze-giant-stitch": {0: 0.5, 1: 0.7}}
+    md = (tmp_path / "out" / "table.md").read_text()
+    # mean 0.6, population std 0.1; HILP's success over both seeds (10, 30), the energy planner's one seed
+    assert "| pointmaze-giant-stitch | 0.600 ± 0.100 (2) | 20.0 ± 10.0 (2) | – | 60.0 ± 0.0 (1) |" in md
+    assert (tmp_path / "out" / "latent_spearman.png").read_bytes()[:4] == b"\x89PNG"
+    # no HILP encoder among the runs: no section and no figure
+    only = tmp_path / "only"
+    (only / "c").mkdir(parents=True)
+    (only / "c" / "results.json").write_text((tmp_path / "c" / "results.json").read_text())
+    table([str(only / "**" / "results.json")], tmp_path / "out2")
+    assert "Latent geometry" not in (tmp_path / "out2" / "table.md").read_text()
+    assert not (tmp_path / "out2" / "latent_spearman.png").exists()

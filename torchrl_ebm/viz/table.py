@@ -9,13 +9,14 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+from matplotlib.patches import Patch
 
 from torchrl_ebm.checkpoint import atomic_write_text
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.tasks import get_task
 from torchrl_ebm.viz.figures import plt, save_figure
 
-__all__ = ["build_table", "collect", "summarise"]
+__all__ = ["build_table", "collect", "summarise", "representation"]
 
 
 def collect(paths: list[str], size: str | None = None, *, names: dict[str, str]) -> dict:
@@ -40,6 +41,67 @@ def collect(paths: list[str], size: str | None = None, *, names: dict[str, str])
         raise OGBenchInputError(f"results of several sizes {sorted(map(str, sizes))} (e.g. {list(sizes.values())[:2]}); "
                                 f"pass only_size=<one of them>")
     return table
+
+
+def representation(paths: list[str], size: str | None = None) -> dict[str, dict[int, float]]:
+    """``{task: {seed: Spearman}}``: the rank correlation between each HILP encoder's latent distances
+    and the maze's shortest-path distances (``latent_maze_correlation``, measured on dataset states at
+    the end of HILP's training), from HILP runs' results.json and pipeline summaries
+    (``latent_maze_spearman``); last file wins per task and seed, as in :func:`collect`. Whether the
+    encoder's geometry collapses on stitch datasets and giant mazes is read from it."""
+    out: dict[str, dict[int, float]] = defaultdict(dict)
+    for path in paths:
+        res = json.loads(Path(path).read_text())
+        if size is not None and res.get("size") != size:
+            continue
+        rho = res.get("latent_maze_spearman")
+        if rho is None and res.get("agent") == "hilp":
+            rho = ((res.get("final") or {}).get("latent_maze_correlation") or {}).get("spearman")
+        if rho is not None and "seed" in res:
+            out[get_task(res["task"]).name][int(res["seed"])] = float(rho)
+    return dict(out)
+
+
+def representation_lines(rho: dict[str, dict[int, float]], cells: dict, names: dict[str, str]) -> list[str]:
+    """The markdown table of :func:`representation` beside HILP's and the energy planner's success."""
+    if not rho:
+        return []
+    shown = [m for m in ("hilp", "hilp_plan", "ebm") if m in names]
+
+    def fmt(c):
+        return f"{c[0]:.1f} ± {c[1]:.1f} ({c[2]})" if c else "–"
+
+    lines = ["## Latent geometry: HILP's latent distances against maze distances", "",
+             "| dataset | Spearman (latent vs shortest-path distance) | " +
+             " | ".join(f"{names[m]} success" for m in shown) + " |", "|---" * (2 + len(shown)) + "|"]
+    for t in sorted(rho, key=_task_order):
+        v = np.array(list(rho[t].values()))
+        lines.append(f"| {t} | {v.mean():.3f} ± {v.std():.3f} ({len(v)}) | " +
+                     " | ".join(fmt(cells.get((t, m))) for m in shown) + " |")
+    lines += ["", "Spearman rank correlation between the latent distance of the HILP encoder and the BFS "
+              "distance in the maze between dataset states (1: the latent space orders state pairs exactly as "
+              "the maze does), mean ± std over the encoders' seeds (number of seeds)."]
+    return lines
+
+
+def plot_representation(rho: dict[str, dict[int, float]]):
+    """The latent/maze Spearman per task (mean over seeds, each seed a dot), coloured by dataset type."""
+    tasks = sorted(rho, key=_task_order)
+    fig, ax = plt.subplots(figsize=(max(4.0, 0.9 * len(tasks) + 1.5), 4))
+    colours = {"navigate": "C0", "stitch": "C1", "explore": "C2"}
+    for i, t in enumerate(tasks):
+        v = np.array(list(rho[t].values()))
+        kind = get_task(t).dataset_type
+        ax.bar(i, v.mean(), 0.7, color=colours.get(kind, "C7"), alpha=0.8)
+        ax.scatter(np.full(len(v), i), v, color="k", s=10, zorder=3)
+    handles = [Patch(color=colour, alpha=0.8, label=kind) for kind, colour in colours.items()
+               if any(get_task(t).dataset_type == kind for t in tasks)]
+    ax.set_xticks(np.arange(len(tasks)), [t.replace("-", "\n", 1) for t in tasks], fontsize=7)
+    ax.set_ylabel("Spearman (latent vs maze distance)")
+    ax.set_ylim(min(0.0, min(min(v.values()) for v in rho.values()) - 0.05), 1.0)
+    ax.set_title("HILP encoder geometry per task (dots: seeds)")
+    ax.legend(handles=handles, fontsize=7, loc="lower left")
+    return fig
 
 
 def budgets(paths: list[str], size: str | None = None, *, names: dict[str, str]) -> dict[str, list[str]]:
@@ -163,9 +225,13 @@ def full_table_cost_lines(cost: dict, seeds: int = 3) -> list[str]:
     return lines
 
 
+def _task_order(name: str) -> tuple:
+    t = get_task(name)
+    return t.agent, t.dataset_type, ("medium", "large", "giant").index(t.maze)
+
+
 def summarise(table: dict, names: dict[str, str]) -> tuple[list[str], list[str], dict]:
-    tasks = sorted({t for t, _ in table}, key=lambda n: (get_task(n).agent, get_task(n).dataset_type,
-                                                           ("medium", "large", "giant").index(get_task(n).maze)))
+    tasks = sorted({t for t, _ in table}, key=_task_order)
     methods = [m for m in names if any(mm == m for _, mm in table)]
     cells = {}
     for key, seeds in table.items():
@@ -175,7 +241,7 @@ def summarise(table: dict, names: dict[str, str]) -> tuple[list[str], list[str],
 
 
 def write_table(out: Path, tasks, methods, cells, published: dict, names: dict[str, str],
-                budget: dict[str, list[str]] | None = None) -> None:
+                budget: dict[str, list[str]] | None = None, rho: dict | None = None) -> None:
     pub_methods = sorted({m for t in tasks for m in published.get(t, {})})
     header = ["dataset"] + [f"{names[m]} (ours)" for m in methods] + [f"{m} (published)" for m in pub_methods]
     # tasks outside OGBench (gymnasium-robotics mazes) get rows below the average, which is OGBench's alone
@@ -206,6 +272,8 @@ def write_table(out: Path, tasks, methods, cells, published: dict, names: dict[s
     if budget:
         md += ["", "Budgets of the measured columns:", ""]
         md += [f"- {names[m]}: " + "; ".join(budget[m]) for m in methods if m in budget]
+    if rho:
+        md += ["", *representation_lines(rho, cells, names)]
     atomic_write_text(out / "table.md", "\n".join(md))
     with open(out / "table.csv", "w", newline="") as f:
         csv.writer(f).writerows([header] + rows)
@@ -259,21 +327,25 @@ def plot_categories(tasks, methods, cells, names):
 def build_table(run_globs: list[str], out: str | Path, size: str | None = None, *, names: dict[str, str],
                 published: dict | None = None) -> dict:
     """Collects the results.json files matching ``run_globs`` into ``out``: ``table.md``, ``table.csv``,
-    the success-vs-maze-size and per-category plots. ``names``: ``{method: label}`` of the measured
+    the success-vs-maze-size and per-category plots, and (when the runs hold HILP encoders) their
+    latent/maze Spearman per task (a table in ``table.md`` and ``latent_spearman.png``). ``names``: ``{method: label}`` of the measured
     methods (the agent registry's :func:`~torchrl_ebm.agents.method_names`); ``published``:
     ``{task: {method: [mean, std]}}`` reference columns."""
     paths = sorted({p for g in run_globs for p in glob.glob(g, recursive=True)})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tasks, methods, cells = summarise(collect(paths, size, names=names), names)
-    write_table(out, tasks, methods, cells, published or {}, names, budgets(paths, size, names=names))
+    rho = representation(paths, size)
+    write_table(out, tasks, methods, cells, published or {}, names, budgets(paths, size, names=names), rho)
     write_costs(out, costs(paths, size))
     ogbench_tasks = [t for t in tasks if get_task(t).source == "ogbench"]  # the plots are OGBench's figures
     plotted = [m for m in methods if any((t, m) in cells for t in ogbench_tasks)]
     save_figure(plot_maze_size(ogbench_tasks, plotted, cells, names), out / "success_vs_maze_size.png")
     save_figure(plot_categories(ogbench_tasks, plotted, cells, names), out / "success_per_category.png")
+    if rho:
+        save_figure(plot_representation(rho), out / "latent_spearman.png")
     return {"files": paths, "tasks": tasks, "methods": methods,
-            "cells": {f"{t}/{m}": c for (t, m), c in cells.items()}}
+            "cells": {f"{t}/{m}": c for (t, m), c in cells.items()}, "spearman": rho}
 
 
 DOCS_BEGIN, DOCS_END = "<!-- results-table:begin -->", "<!-- results-table:end -->"
@@ -281,7 +353,8 @@ DOCS_BEGIN, DOCS_END = "<!-- results-table:begin -->", "<!-- results-table:end -
 
 def write_docs_section(doc: str | Path, out: str | Path, runs: list[str]) -> Path:
     """Replace the text between ``<!-- results-table:begin -->`` and ``<!-- results-table:end -->``
-    in the markdown file ``doc`` by ``out``'s ``table.md`` and its two plots, copied to
+    in the markdown file ``doc`` by ``out``'s ``table.md`` and its plots (and the latent-geometry one when
+    the runs have HILP encoders), copied to
     ``<doc folder>/figures/`` (so the docs site shows them), with the command that regenerates it.
     The file must already hold both markers, in that order (nothing else is touched)."""
     doc, out = Path(doc), Path(out)
@@ -292,7 +365,9 @@ def write_docs_section(doc: str | Path, out: str | Path, runs: list[str]) -> Pat
     figures = doc.parent / "figures"
     figures.mkdir(exist_ok=True)
     links = []
-    for name in ("success_vs_maze_size.png", "success_per_category.png"):
+    for name in ("success_vs_maze_size.png", "success_per_category.png", "latent_spearman.png"):
+        if name == "latent_spearman.png" and not (out / name).exists():  # no HILP encoder among the runs
+            continue
         target = figures / f"results_{name}"
         shutil.copyfile(out / name, target)
         links.append(f"![{name[:-4].replace('_', ' ')}]({target.relative_to(doc.parent).as_posix()})")
