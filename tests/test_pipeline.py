@@ -50,12 +50,16 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
     run = tmp_path / "run"
     saved = json.loads((run / "results.json").read_text())
     assert saved == json.loads(json.dumps(results))
-    assert set(saved["evaluation"]) == {"ebm", "hilp", "hilp_plan"} and saved["stages"] == ["hilp", "ebm"]
-    for method in ("ebm", "hilp", "hilp_plan"):
+    # agent=ebm trains the paper's energy model beside the default one (with_agents: {ebm: [ebm_paper]})
+    assert set(saved["evaluation"]) == {"ebm", "ebm_paper", "hilp", "hilp_plan"}
+    assert saved["stages"] == ["hilp", "ebm", "ebm_paper"] and saved["agent"] == "ebm"
+    for method in ("ebm", "ebm_paper", "hilp", "hilp_plan"):
         assert set(saved["evaluation"][method]["per_task"]) == {f"task{k}" for k in range(1, 6)}
     report = (run / "report.md").read_text()
     assert "| EBM planner |" in report and "| HILP |" in report and "| HILP-Plan |" in report
-    for name in ("energy_landscape", "latent_plan", "latent_distance", "hilp_curves", "ebm_curves"):
+    assert "| EBM planner (paper: trajectory goals) |" in report
+    for name in ("energy_landscape", "latent_plan", "latent_distance", "hilp_curves", "ebm_curves",
+                 "ebm_paper_energy_landscape", "ebm_paper_curves"):
         png = run / "figures" / f"{name}.png"
         assert png.read_bytes()[:4] == b"\x89PNG" and f"figures/{name}.png" in report
 
@@ -92,14 +96,15 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
     mtime = (run / "ebm" / "ebm_model.pt").stat().st_mtime_ns
     again = run_pipeline(cfg, run, compose_stage=compose_train, progress=False)
     assert (run / "ebm" / "ebm_model.pt").stat().st_mtime_ns == mtime
-    assert again["wall_seconds"]["hilp"] < 1.0 and again["wall_seconds"]["ebm"] < 1.0
+    assert again["wall_seconds"]["hilp"] < 1.0 and again["wall_seconds"]["ebm"] < 1.0 and again["wall_seconds"]["ebm_paper"] < 1.0
     assert saved["size"] == "tiny" and saved["config"]["hilp"]["train"]["steps"] == 20
     # publish_dir: the finished run's small files are copied to the committed-results folder ...
     common = [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}", f"publish_dir={tmp_path / 'pub'}"]
     run_pipeline(compose_cfg("pipeline_smoke", common), run, compose_stage=compose_train, progress=False)
     pub = tmp_path / "pub" / "pointmaze-medium-navigate" / "tiny" / "seed0"
     assert sorted(p.relative_to(pub).as_posix() for p in pub.rglob("*") if p.is_file()) == \
-        ["ebm/config.yaml", "ebm/results.json", "hilp/config.yaml", "hilp/results.json", "report.md", "results.json"]
+        ["ebm/config.yaml", "ebm/results.json", "ebm_paper/config.yaml", "ebm_paper/results.json", "hilp/config.yaml",
+         "hilp/results.json", "report.md", "results.json"]
     assert json.loads((pub / "results.json").read_text())["evaluation"] == saved["evaluation"]
     # ... and a run already published with these settings is not redone, in any run folder (another machine)
     fresh = tmp_path / "fresh"
@@ -122,8 +127,9 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
                           progress=False)
     assert set(joined["evaluation"]) == {"gcbc"} and not (fresh / "hilp").exists()
     published = json.loads((pub / "results.json").read_text())
-    assert set(published["evaluation"]) == {"gcbc", "ebm", "hilp", "hilp_plan"} and (pub / "gcbc" / "results.json").exists()
-    assert published["stages"] == ["gcbc"] and set(published["other_stages"]) == {"hilp", "ebm"}
+    assert set(published["evaluation"]) == {"gcbc", "ebm", "ebm_paper", "hilp", "hilp_plan"}
+    assert (pub / "gcbc" / "results.json").exists()
+    assert published["stages"] == ["gcbc"] and set(published["other_stages"]) == {"hilp", "ebm", "ebm_paper"}
     assert published["latent_maze_spearman"] == saved["latent_maze_spearman"] and set(published["config"]) >= {"hilp", "ebm", "gcbc"}
     report = (pub / "report.md").read_text()  # written from the merged summary
     assert "| GCBC |" in report and "| EBM planner |" in report and "not published" in report
@@ -131,17 +137,20 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
     gcbc_cfg = compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}",
                                               "agent=gcbc"])
     both = run_pipeline(gcbc_cfg, run, compose_stage=compose_train, progress=False)
-    assert both["stages"] == ["gcbc"] and set(both["other_stages"]) == {"hilp", "ebm"}
-    assert set(both["evaluation"]) == {"gcbc", "ebm", "hilp", "hilp_plan"}
+    assert both["stages"] == ["gcbc"] and set(both["other_stages"]) == {"hilp", "ebm", "ebm_paper"}
+    assert set(both["evaluation"]) == {"gcbc", "ebm", "ebm_paper", "hilp", "hilp_plan"}
     # the other stages' extras stay in the summary: the folder's HILP encoder keeps its Spearman
     assert both["latent_maze_spearman"] == saved["latent_maze_spearman"] is not None
     assert both["evaluation"]["ebm"] == saved["evaluation"]["ebm"]  # read from the finished stage, not redone
     assert (run / "ebm" / "ebm_model.pt").stat().st_mtime_ns == mtime and "| GCBC |" in (run / "report.md").read_text()
-    # the paper's energy model (trajectory goals only) on the same HILP model: its own row
+    # the paper's energy model (trajectory goals only) on the same HILP model: its own row (agent=ebm_paper
+    # reuses the stage the default run trained beside the EBM planner)
+    paper_mtime = (run / "ebm_paper" / "ebm_paper_model.pt").stat().st_mtime_ns
     paper = run_pipeline(compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}",
                                                         f"cache_dir={tmp_path / 'cache'}", "agent=ebm_paper"]),
                          run, compose_stage=compose_train, progress=False)
     assert paper["stages"] == ["hilp", "ebm_paper"] and {"ebm", "ebm_paper", "gcbc"} <= set(paper["evaluation"])
+    assert (run / "ebm_paper" / "ebm_paper_model.pt").stat().st_mtime_ns == paper_mtime
     # the two energy models' own planner settings and basins, apart (the top level holds this run's)
     assert paper["stage_extras"]["ebm"]["planner"] == saved["planner"] and paper["planner"] == \
         paper["stage_extras"]["ebm_paper"]["planner"] and "latent_maze_correlation" in paper["stage_extras"]["hilp"]
@@ -186,6 +195,26 @@ def test_pipeline_config_overrides_size_steps_and_sweep_layout(compose_cfg):
     assert agent_chain("ebm_paper") == ["hilp", "ebm_paper"] and agent_chain("gciql") == ["gciql"]
 
 
+def test_the_paper_energy_model_trains_beside_the_default_one_unless_told_not_to(compose_cfg):
+    from torchrl_ebm.trainers.pipeline import pipeline_chain, stage_overrides
+
+    chain = {args: pipeline_chain(compose_cfg("pipeline", list(args))) for args in
+             [(), ("~with_agents",), ("with_agents.ebm=[]",), ("agent=ebm_paper",), ("agent=gcbc",), ("agent=hilp",),
+              ("agent=gcbc", "+with_agents.gcbc=[ebm]")]}
+    assert chain[()] == ["hilp", "ebm", "ebm_paper"]
+    assert chain[("~with_agents",)] == chain[("with_agents.ebm=[]",)] == ["hilp", "ebm"]
+    assert chain[("agent=ebm_paper",)] == ["hilp", "ebm_paper"]  # companions are per final agent
+    assert chain[("agent=gcbc",)] == ["gcbc"] and chain[("agent=hilp",)] == ["hilp"]
+    assert chain[("agent=gcbc", "+with_agents.gcbc=[ebm]")] == ["gcbc", "hilp", "ebm"]
+    default = compose_cfg("pipeline", [])
+    stages = stage_overrides(default, "/run")
+    assert list(stages) == ["hilp", "ebm", "ebm_paper"]
+    assert "agent.hilp_checkpoint=/run/hilp/hilp_model.pt" in stages["ebm_paper"]  # the same HILP model
+    assert list(stage_overrides(default, "/run", companions=False)) == ["hilp", "ebm"]  # table_cost's cells
+    with pytest.raises(OGBenchInputError, match="with_agents.ebm must be a list"):
+        pipeline_chain(compose_cfg("pipeline", ["with_agents.ebm=ebm_paper"]))
+
+
 def test_unavailable_device_is_a_clear_error():
     from torchrl_ebm.trainers import resolve_device
 
@@ -205,9 +234,11 @@ def test_antmaze_pipeline_runs_end_to_end_with_an_expert_file(tmp_path, compose_
     torch.manual_seed(0)
     expert = save_ant_expert(make_sac_actor(num_cells=(16, 16)), tmp_path / "ant.pt", hidden=(16, 16), env_steps=0)
     cfg = compose_cfg("pipeline_smoke", ["task=antmaze-medium-navigate", f"data_dir={tmp_path / 'data'}",
-                                         f"cache_dir={tmp_path / 'cache'}", f"+generate.expert={expert}"])
+                                         f"cache_dir={tmp_path / 'cache'}", f"+generate.expert={expert}",
+                                         "with_agents.ebm=[]"])  # (the paper's energy model left out: the plumbing)
     results = run_pipeline(cfg, tmp_path / "run", compose_stage=compose_train, progress=False)
     assert results["task"] == "antmaze-medium-navigate" and set(results["evaluation"]) == {"hilp", "hilp_plan", "ebm"}
+    assert results["stages"] == ["hilp", "ebm"] and not (tmp_path / "run" / "ebm_paper").exists()
     hilp = torch.load(tmp_path / "run" / "hilp" / "hilp_model.pt", weights_only=False)
     assert hilp["state_dict"]["encoder.ensemble.params.0.weight"].shape[-1] == 29
     meta = json.loads((tmp_path / "data" / "antmaze-medium-navigate-v0.json").read_text())

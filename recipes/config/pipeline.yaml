@@ -5,6 +5,7 @@
 #   python recipes/pipeline.py 'overrides.hilp=["train.steps=50000"]' 'overrides.ebm=["agent.target_offset=5"]'
 #   python recipes/pipeline.py -m task=pointmaze-medium-navigate,pointmaze-medium-stitch seed=0,1,2
 #   python recipes/pipeline.py -m agent=ebm,gcbc,gcivl,gciql,crl,hiql,qrl   (the baselines: same folders)
+#   python recipes/pipeline.py 'with_agents.ebm=[]'    (HILP and the default energy model only)
 # Each stage is `recipes/train.py agent=<stage>` (config train.yaml) in <run>/<stage>; stages with a
 # finished model are skipped, so re-running after a crash continues. Every agent of a task and seed
 # shares one run folder (one stage folder each); its results.json / report.md list every method there.
@@ -12,6 +13,12 @@ defaults:
   - size: cpu
   - agent: ebm            # the final agent (agent=<name>); the agents it builds on (ebm: hilp) run first.
   - _self_                # (Only its name is used here: each stage composes train.yaml with agent=<stage>.)
+
+# Agents trained beside the final one, in the same run folder, after it (their chains' stages once each):
+# agent=ebm also trains the paper's energy model (trajectory goals only) on the same HILP model, so one
+# run reports HILP, HILP-Plan, the EBM planner and the paper's on the same episodes. with_agents.ebm=[]: none.
+with_agents:
+  ebm: [ebm_paper]
 
 task: pointmaze-medium-navigate
 seed: 0

@@ -20,7 +20,7 @@ from torchrl_ebm.tasks import get_task
 from torchrl_ebm.trainers.offline import model_file, train
 from torchrl_ebm.trainers.publish import check_published, code_version, copy_published, read_json
 
-__all__ = ["run_pipeline", "agent_chain", "write_report", "task_stage_defaults", "stage_overrides"]
+__all__ = ["run_pipeline", "agent_chain", "pipeline_chain", "write_report", "task_stage_defaults", "stage_overrides"]
 
 
 def agent_chain(name: str) -> list[str]:
@@ -36,6 +36,25 @@ def agent_chain(name: str) -> list[str]:
             chain.append(agent)
 
     visit(name, ())
+    return chain
+
+
+def _final_agent(cfg: DictConfig) -> str:
+    return cfg.agent.name if OmegaConf.is_config(cfg.agent) else str(cfg.agent)  # a config group, or a name
+
+
+def pipeline_chain(cfg: DictConfig, *, companions: bool = True) -> list[str]:
+    """Every stage the run trains, in training order: the final agent's :func:`agent_chain`, then (with
+    ``companions``) the chains of the agents ``cfg.with_agents[<final agent>]`` names, each stage once
+    (``agent=ebm`` with ``with_agents: {ebm: [ebm_paper]}``: ``[hilp, ebm, ebm_paper]``: the paper's
+    energy model trained on the same HILP model, evaluated on the same episodes)."""
+    final = _final_agent(cfg)
+    chain = agent_chain(final)
+    beside = (cfg.get("with_agents") or {}).get(final) if companions else None
+    if beside is not None and (isinstance(beside, str) or not (OmegaConf.is_list(beside) or isinstance(beside, list))):
+        raise OGBenchInputError(f"with_agents.{final} must be a list of agent names, got {beside!r}")
+    for other in beside or []:
+        chain += [stage for stage in agent_chain(str(other)) if stage not in chain]
     return chain
 
 
@@ -77,15 +96,15 @@ def task_stage_defaults(cfg: DictConfig, stage: str) -> list[str]:
     return out
 
 
-def stage_overrides(cfg: DictConfig, run_dir: str | Path) -> dict[str, list[str]]:
-    """``{stage: train.yaml overrides}`` of every stage of the run's :func:`agent_chain`, in training
+def stage_overrides(cfg: DictConfig, run_dir: str | Path, *, companions: bool = True) -> dict[str, list[str]]:
+    """``{stage: train.yaml overrides}`` of every stage of the run's :func:`pipeline_chain` (``companions=False``:
+    the final agent's :func:`agent_chain` alone), in training
     order: the run's task, seed, size, device and folders, ``agent=<stage>``, the models of the earlier
     stages it requires (their files in ``run_dir``), ``cfg.stage_defaults[<stage>]``, the task's
     :func:`task_stage_defaults`, then ``cfg.overrides[<stage>]``."""
     run_dir = Path(run_dir)
-    final = cfg.agent.name if OmegaConf.is_config(cfg.agent) else str(cfg.agent)  # a config group, or a name
     out = {}
-    for stage in agent_chain(final):  # the models a stage requires: the earlier stages' files
+    for stage in pipeline_chain(cfg, companions=companions):  # the models a stage requires: the earlier stages' files
         requires = [f"agent.{field}={model_file(run_dir / needed, needed)}"
                     for field, needed in get_agent(stage).requires.items()]
         out[stage] = (_common(cfg) + [f"agent={stage}", "eval.interval=0"] + requires
@@ -168,9 +187,9 @@ def write_report(run_dir: Path, results: dict) -> None:
 
 def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callable[[list[str]], DictConfig],
                  progress: bool = True) -> dict:
-    """Dataset (generated if missing) -> each agent of :func:`agent_chain` (``cfg.agent.name``, or
-    ``cfg.agent`` as a name) in its own
-    stage folder ``<run>/<agent>`` -> figures -> ``results.json`` + ``report.md``. The summary also
+    """Dataset (generated if missing) -> each agent of :func:`pipeline_chain` (``cfg.agent.name``, or
+    ``cfg.agent`` as a name, after the agents it builds on; then the agents ``cfg.with_agents`` trains
+    beside it) in its own stage folder ``<run>/<agent>`` -> figures -> ``results.json`` + ``report.md``. The summary also
     holds the methods of other agents' finished stages in the same folder (``pipeline.py agent=<other>``
     on the same task and seed), so a multirun over agents fills one folder per task and seed.
 
@@ -184,8 +203,8 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     task = get_task(cfg.task)
-    final = cfg.agent.name if OmegaConf.is_config(cfg.agent) else str(cfg.agent)  # a config group, or a name
-    chain = agent_chain(final)
+    final = _final_agent(cfg)
+    chain = pipeline_chain(cfg)
     walls = {}
 
     stage_cfgs = {stage: compose_stage(o) for stage, o in stage_overrides(cfg, run_dir).items()}
@@ -224,7 +243,8 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     walls["figures"] = time.perf_counter() - start
 
     evaluation, extras, stage_extras = {}, {}, {}
-    for stage in chain:  # a later stage's evaluation of a method (same episodes) wins
+    own = agent_chain(final)  # the companions first, so the final agent's chain has the last word at the top level
+    for stage in [s for s in chain if s not in own] + own:  # a later stage's evaluation of a method (same episodes) wins
         for key, value in stage_results[stage]["final"].items():
             is_eval = isinstance(value, dict) and "per_task" in value
             (evaluation if is_eval else extras)[key] = value

@@ -296,7 +296,7 @@ def _run_table_cost(cfg, compose_pipeline, compose_stage, progress) -> dict:
         task = get_task(task_name)
         for method in cfg.methods:
             pipe = compose_pipeline([f"task={task.name}", f"agent={method}", *list(cfg.pipeline_overrides or [])])
-            stages = stage_overrides(pipe, "/nonexistent-run")
+            stages = stage_overrides(pipe, "/nonexistent-run", companions=False)  # each method its own cell
             chains[(task.name, method)] = list(stages)
             for stage, overrides in stages.items():
                 if (task.name, stage) not in stage_cfgs:
