@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.trainers.pipeline import agent_chain, run_pipeline, task_stage_defaults
@@ -213,6 +214,24 @@ def test_the_paper_energy_model_trains_beside_the_default_one_unless_told_not_to
     assert list(stage_overrides(default, "/run", companions=False)) == ["hilp", "ebm"]  # table_cost's cells
     with pytest.raises(OGBenchInputError, match="with_agents.ebm must be a list"):
         pipeline_chain(compose_cfg("pipeline", ["with_agents.ebm=ebm_paper"]))
+
+
+def test_episodes_per_task_reaches_every_stage_as_its_own_override_would(compose_cfg, compose_train):
+    from torchrl_ebm.trainers.pipeline import stage_overrides
+
+    def stage_cfgs(args):
+        return {stage: OmegaConf.to_yaml(compose_train(o), resolve=True)
+                for stage, o in stage_overrides(compose_cfg("pipeline", args), "/run").items()}
+
+    one = stage_cfgs(["episodes_per_task=50"])
+    each = stage_cfgs([f'overrides.{s}=["eval.episodes_per_task=50"]' for s in ("hilp", "ebm", "ebm_paper")])
+    assert one == each and "episodes_per_task: 50" in one["ebm_paper"]  # a published run of either form is reused
+    assert "episodes_per_task: 20" in stage_cfgs([])["hilp"]  # null: train.yaml's
+    # a stage's own override still wins
+    assert "episodes_per_task: 5" in stage_cfgs(["episodes_per_task=50", 'overrides.hilp=["eval.episodes_per_task=5"]'])["hilp"]
+    for bad in ("0", "-3", "true", "fifty"):
+        with pytest.raises(OGBenchInputError, match="episodes_per_task must be a positive integer"):
+            stage_overrides(compose_cfg("pipeline", [f"episodes_per_task={bad}"]), "/run")
 
 
 def test_unavailable_device_is_a_clear_error():

@@ -1,6 +1,8 @@
 # The main job: dataset -> HILP encoder + actor -> energy model -> evaluation -> report + figures.
 #   python recipes/pipeline.py                        (pointmaze-medium-navigate, cpu budget)
 #   python recipes/pipeline.py task=pointmaze-large-stitch seed=1
+#   python recipes/pipeline.py task=pointmaze-large-stitch seed=1 episodes_per_task=50 publish_dir=results/pipeline
+#                                                      (a results-table cell: OGBench's 50 episodes, committed)
 #   python recipes/pipeline.py size=paper device=cuda   (the published scale, for a GPU)
 #   python recipes/pipeline.py 'overrides.hilp=["train.steps=50000"]' 'overrides.ebm=["agent.target_offset=5"]'
 #   python recipes/pipeline.py -m task=pointmaze-medium-navigate,pointmaze-medium-stitch seed=0,1,2
@@ -30,6 +32,7 @@ publish_dir: null         # a folder of committed results (e.g. results/pipeline
                           # stage results.json go to <publish_dir>/<task>/<size>/seed<seed>/, and a run whose every
                           # stage is there with these settings is not redone (docs/sweeps.md)
 data_seed: 0              # seed of a generated dataset (a property of the task, not of the run's seed)
+episodes_per_task: null   # every stage's eval.episodes_per_task (null: train.yaml's 20); the results table's runs: 50
 # Per-stage train.yaml overrides, applied after the run's task/seed/size: the pipeline's own defaults
 # (HILP trains size.pipeline_hilp_steps, cpu: 30k, to fit the 45-minute budget), then yours, which win:
 stage_defaults:             # (HILP-Plan, HILP's midpoint planner, is evaluated beside HILP)

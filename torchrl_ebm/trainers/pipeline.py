@@ -59,8 +59,14 @@ def pipeline_chain(cfg: DictConfig, *, companions: bool = True) -> list[str]:
 
 
 def _common(cfg: DictConfig) -> list[str]:
-    """The run's task, seed, size (every size field as set here), device and data folders, for each stage."""
+    """The run's task, seed, size (every size field as set here), device, data folders and (when set)
+    episodes per evaluation task, for each stage."""
     out = [f"task={cfg.task}", f"seed={cfg.seed}", f"size={cfg.size.name}", f"device={cfg.device}"]
+    episodes = cfg.get("episodes_per_task")
+    if episodes is not None:
+        if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+            raise OGBenchInputError(f"episodes_per_task must be a positive integer or null, got {episodes!r}")
+        out.append(f"eval.episodes_per_task={episodes}")
     out += [f"size.{k}={OmegaConf.to_container(v) if OmegaConf.is_config(v) else v}".replace(" ", "")
             for k, v in cfg.size.items() if k != "name"]
     if cfg.data_dir:
