@@ -74,6 +74,56 @@ def test_evaluation_is_identical_with_both_backends():
     assert 0 < fast["overall"] < 1  # 150 steps: the near tasks succeed, the far ones run out of time
 
 
+def test_custom_cells_equal_the_serial_env_of_custom_envs():
+    from functools import partial
+
+    from torchrl.envs import EnvCreator, SerialEnv
+
+    from torchrl_ebm.envs import make_ogbench_env
+
+    cells = [((1, 1), (6, 6)), ((6, 1), (1, 6)), ((1, 1), (6, 6))]
+    vec = OGBenchVectorEnv(TASK, cells=cells, seed=4, max_episode_steps=12)
+    ref = SerialEnv(3, [EnvCreator(partial(make_ogbench_env, TASK, init_ij=a, goal_ij=b, seed=4 + w,
+                                           max_episode_steps=12)) for w, (a, b) in enumerate(cells)])
+    a, b = vec.reset(), ref.reset()
+    for k in ("observation", "goal", "task_id"):
+        assert torch.equal(a[k], b[k]), k
+    assert a["task_id"].squeeze(-1).tolist() == [0, 0, 0] and not torch.equal(a["goal"][0], a["goal"][1])
+    gen = torch.Generator().manual_seed(1)
+    for t in range(12):
+        act = torch.rand(3, 2, generator=gen) * 2 - 1
+        a["action"], b["action"] = act, act.clone()
+        a, b = vec.step(a), ref.step(b)
+        for k in KEYS + ("reward",):
+            x, y = a["next", k], b["next", k]
+            assert torch.equal(x, y.to(x.dtype)), (t, k)
+        a, b = step_mdp(a, keep_other=True), step_mdp(b, keep_other=True)
+    vec.close(), ref.close()
+    with pytest.raises(OGBenchInputError, match="not a free cell"):
+        OGBenchVectorEnv(TASK, cells=[((1, 1), (6, 6)), ((0, 0), (6, 6))])
+    with pytest.raises(OGBenchInputError, match="cells must not be empty"):
+        OGBenchVectorEnv(TASK, cells=[])
+
+
+def test_validation_pairs_evaluate_identically_with_both_backends():
+    from torchrl_ebm.evaluation import validation_pairs
+
+    policy = TensorDictModule(_Oracle(), in_keys=["observation", "goal"], out_keys=["action"])
+    pairs = validation_pairs("medium")[:3]
+    kw = dict(episodes_per_task=2, seed=2, max_episode_steps=120, progress=False, pairs=pairs)
+    fast = evaluate_goal_policy(policy, TASK, vectorized=True, **kw)
+    slow = evaluate_goal_policy(policy, TASK, vectorized=False, **kw)
+    assert list(fast["per_task"]) == ["pair1", "pair2", "pair3"]
+    for k in ("per_task", "episode_lengths", "env_steps", "overall"):
+        assert fast[k] == slow[k], k
+    one = dict(episodes_per_task=2, seed=2, max_episode_steps=60, progress=False, init_ij=pairs[0]["init_ij"],
+               goal_ij=pairs[0]["goal_ij"])
+    fast, slow = (evaluate_goal_policy(policy, TASK, vectorized=v, **one) for v in (True, False))
+    assert list(fast["per_task"]) == ["custom"]
+    for k in ("per_task", "episode_lengths", "env_steps"):
+        assert fast[k] == slow[k], k
+
+
 def test_bad_arguments():
     with pytest.raises(OGBenchInputError, match="task_ids"):
         OGBenchVectorEnv(TASK, [])

@@ -36,6 +36,10 @@ class OGBenchVectorEnv(EnvBase):
         task_ids: the evaluation task (1..5) of each row (repeat ids for more episodes).
 
     Keyword Args:
+        cells: instead of ``task_ids``, the custom ``(init_ij, goal_ij)`` maze cells of each row (e.g.
+            the validation pairs, repeated for more episodes); ``task_id`` is then 0, as for
+            :func:`~torchrl_ebm.envs.make_ogbench_env` with ``init_ij`` / ``goal_ij`` (same episodes
+            with the same ``seed``).
         seed: row ``w`` is seeded ``seed + w``.
         max_episode_steps: time limit (default: the task's 1000).
         device: device of the output tensordicts (actions are brought back to the CPU to step).
@@ -50,23 +54,41 @@ class OGBenchVectorEnv(EnvBase):
     def __init__(
         self,
         task: OGBenchTask | str,
-        task_ids: Sequence[int] = tuple(range(1, NUM_EVAL_TASKS + 1)),
+        task_ids: Sequence[int] | None = tuple(range(1, NUM_EVAL_TASKS + 1)),
         *,
+        cells: Sequence[tuple[Sequence[int], Sequence[int]]] | None = None,
         seed: int | None = None,
         max_episode_steps: int | None = None,
         device: str | torch.device = "cpu",
     ):
         task = get_task(task)
-        task_ids = [int(k) for k in task_ids]
-        if not task_ids:
-            raise OGBenchInputError("task_ids must not be empty")
+        if cells is not None:
+            cells = [(tuple(int(v) for v in a), tuple(int(v) for v in b)) for a, b in cells]
+            if not cells:
+                raise OGBenchInputError("cells must not be empty")
+            task_ids = [0] * len(cells)
+        else:
+            task_ids = [int(k) for k in task_ids]
+            if not task_ids:
+                raise OGBenchInputError("task_ids must not be empty")
         steps = task.eval_episode_length if max_episode_steps is None else int(max_episode_steps)
         if steps < 1:
             raise OGBenchInputError(f"max_episode_steps must be >= 1, got {steps}")
         n = len(task_ids)
         super().__init__(batch_size=torch.Size([n]), device=device)
         self.task, self.task_ids, self.max_episode_steps = task, task_ids, steps
-        self._envs = [TaskResetWrapper(task.make_gym_env(), task_id=k) for k in task_ids]
+        if cells is None:
+            self._envs = [TaskResetWrapper(task.make_gym_env(), task_id=k) for k in task_ids]
+        else:  # each cell checked by the wrapper (free cells of this maze); the envs built so far closed on error
+            self._envs = []
+            try:
+                for init_ij, goal_ij in cells:
+                    self._envs.append(TaskResetWrapper(task.make_gym_env(), init_ij=init_ij, goal_ij=goal_ij))
+            except Exception:
+                for env in self._envs:
+                    env.close()
+                raise
+        self.cells = cells
         self._raw = [e.unwrapped for e in self._envs]
         obs_dim = task.observation_dim
         act_dim = int(self._raw[0].action_space.shape[0])

@@ -58,12 +58,12 @@ def evaluate_goal_policy(
         vectorized: step all episodes in one :class:`~torchrl_ebm.envs.OGBenchVectorEnv` (default)
             or as a torchrl ``SerialEnv`` of wrapped envs (same episodes, slower).
         init_ij: with ``goal_ij``, one custom task instead of ``task_ids``: ``episodes_per_task``
-            episodes from maze cell ``init_ij`` to cell ``goal_ij`` (reported as ``"custom"``;
-            run as a ``SerialEnv``).
+            episodes from maze cell ``init_ij`` to cell ``goal_ij`` (reported as ``"custom"``).
         goal_ij: the custom task's goal cell.
         pairs: several custom tasks instead: ``(init_ij, goal_ij)`` pairs or ``{"init_ij", "goal_ij"}``
             dicts (e.g. :func:`~torchrl_ebm.evaluation.validation_pairs`), ``episodes_per_task``
-            episodes each, reported as ``"pair1"``, ``"pair2"``, ... (run as a ``SerialEnv``).
+            episodes each, reported as ``"pair1"``, ``"pair2"``, ... (also in the vectorised env: its
+            ``cells``).
         skip_finished: call the policy only on the episodes still running (default); ``False``
             calls it on every row at every step (a constant batch, e.g. to time the policy).
 
@@ -91,6 +91,9 @@ def evaluate_goal_policy(
     device = module_device(policy)  # the env's tensordicts are created where the policy lives
     if vectorized and pairs is None:
         env = OGBenchVectorEnv(task, worker_tasks, seed=seed, max_episode_steps=steps, device=device)
+    elif vectorized:
+        env = OGBenchVectorEnv(task, cells=[pairs[k - 1] for k in worker_tasks], seed=seed, max_episode_steps=steps,
+                               device=device)
     elif pairs is None:
         env = make_task_batch_env(task, worker_tasks, seed=seed, max_episode_steps=steps, device=device)
     else:
