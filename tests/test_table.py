@@ -188,3 +188,28 @@ def test_latent_geometry_per_task_from_hilp_runs_and_pipeline_summaries(tmp_path
     table([str(only / "**" / "results.json")], tmp_path / "out2")
     assert "Latent geometry" not in (tmp_path / "out2" / "table.md").read_text()
     assert not (tmp_path / "out2" / "latent_spearman.png").exists()
+
+
+def test_validation_settings_table_marks_the_best_per_task_and_model(tmp_path):
+    from torchrl_ebm.viz.table import validation_lines
+
+    def write(name, rate, overrides, policy="ebm", model="run/ebm/ebm_model.pt", pairs=10):
+        p = tmp_path / name
+        p.write_text(json.dumps({"task": "pointmaze-large-navigate", "policy": policy, "checkpoint": model,
+                                 "pairs": [{"init_ij": [1, 1], "goal_ij": [2, 2]}] * pairs,
+                                 "per_task": {"pair1": rate}, "overall": rate, "episodes_per_task": 20,
+                                 "config": {"agent_overrides": overrides}}))
+        return str(p)
+
+    files = [write("a.json", 0.5, []), write("b.json", 0.75, ["planner.steps=3"]),
+             write("c.json", 0.25, [], policy="hilp", model="run/hilp/hilp_model.pt")]
+    lines = validation_lines(files)
+    assert lines[2] == ("| pointmaze-large-navigate | `run/ebm/ebm_model.pt` | ebm | planner.steps=3 | **75.0** | "
+                        "10 pairs x 20 |")
+    assert lines[3].endswith("| ebm | defaults | 50.0 | 10 pairs x 20 |")
+    assert "| hilp | defaults | **25.0** |" in lines[4]  # its own model: best of its group
+    assert validation_lines([]) == []
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"task": "pointmaze-large-navigate", "per_task": {"task1": 1.0}, "overall": 1.0}))
+    with pytest.raises(OGBenchInputError, match="not a validation-pairs evaluation"):
+        validation_lines([str(bad)])

@@ -5,6 +5,8 @@ runs:
   - outputs/pipeline/**/results.json
 out: outputs/table
 docs: null        # a markdown file whose <!-- results-table:begin/end --> section gets the table and plots
+validation: []    # evaluate.py pairs=validation files (e.g. results/validation/**/*.json): validation.md, the
+                  # settings compared on the validation pairs, best per task and model in bold
 only_size: null   # keep runs of this size only (cpu | paper | tiny); null: all, refused if they mix sizes
 
 hydra:

@@ -16,7 +16,7 @@ from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.tasks import get_task
 from torchrl_ebm.viz.figures import plt, save_figure
 
-__all__ = ["build_table", "collect", "summarise", "representation"]
+__all__ = ["build_table", "collect", "summarise", "representation", "validation_lines"]
 
 
 def collect(paths: list[str], size: str | None = None, *, names: dict[str, str]) -> dict:
@@ -346,6 +346,39 @@ def build_table(run_globs: list[str], out: str | Path, size: str | None = None, 
         save_figure(plot_representation(rho), out / "latent_spearman.png")
     return {"files": paths, "tasks": tasks, "methods": methods,
             "cells": {f"{t}/{m}": c for (t, m), c in cells.items()}, "spearman": rho}
+
+
+def validation_lines(paths: list[str]) -> list[str]:
+    """The settings compared on the validation pairs: one row per ``recipes/evaluate.py pairs=validation``
+    file (``eval_<policy>_validation*.json``), grouped by task and model, the best of each group in bold.
+    Settings are chosen here, never on the five evaluation tasks the results table reports."""
+    rows = []
+    for path in sorted(paths):
+        res = json.loads(Path(path).read_text())
+        pairs = res.get("pairs")
+        if not pairs or "per_task" not in res:
+            raise OGBenchInputError(f"{path} is not a validation-pairs evaluation (no 'pairs'): "
+                                    "evaluate.py pairs=validation writes them")
+        overrides = list((res.get("config") or {}).get("agent_overrides") or [])
+        rows.append({"task": get_task(res["task"]).name, "model": str(res.get("checkpoint")),
+                     "policy": res.get("policy"), "settings": ", ".join(overrides) or "defaults",
+                     "rate": 100.0 * res["overall"], "episodes": res.get("episodes_per_task"), "pairs": len(pairs),
+                     "file": Path(path).name})
+    if not rows:
+        return []
+    best = {}
+    for r in rows:
+        key = (r["task"], r["model"])
+        best[key] = max(best.get(key, -1.0), r["rate"])
+    lines = ["| task | model | policy | evaluation-time settings | success on the validation pairs (%) | episodes |",
+             "|---|---|---|---|---|---|"]
+    for r in sorted(rows, key=lambda r: (_task_order(r["task"]), r["model"], -r["rate"])):
+        rate = f"{r['rate']:.1f}"
+        if r["rate"] == best[(r["task"], r["model"])]:
+            rate = f"**{rate}**"
+        lines.append(f"| {r['task']} | `{r['model']}` | {r['policy']} | {r['settings']} | {rate} | "
+                     f"{r['pairs']} pairs x {r['episodes']} |")
+    return lines
 
 
 DOCS_BEGIN, DOCS_END = "<!-- results-table:begin -->", "<!-- results-table:end -->"
