@@ -33,8 +33,9 @@ def main(cfg: DictConfig) -> None:
     if cfg.get("validation"):  # the settings compared on the validation pairs
         files = sorted({p for g in cfg.validation for p in glob.glob(g, recursive=True)})
         lines = validation_lines(files)
-        atomic_write_text(Path(cfg.out) / "validation.md", "\n".join(lines))
-        print("\n".join(lines) or f"no validation files match {list(cfg.validation)}")
+        if lines:
+            atomic_write_text(Path(cfg.out) / "validation.md", "\n".join(lines))
+        print("\n".join(lines) or f"no validation files match {list(cfg.validation)}: no validation.md")
     if cfg.get("docs"):
         print(f"wrote the table section of {write_docs_section(cfg.docs, cfg.out, list(cfg.runs))}")
     print(f"{len(info['files'])} result files")

@@ -25,7 +25,8 @@ def test_online_fine_tuning_runs_under_torchrls_trainer(compose_cfg, compose_tra
     from torchrl_ebm.agents import load_agent
     from torchrl_ebm.trainers.pipeline import run_pipeline
 
-    cfg = compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}"])
+    cfg = compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}",
+                                         "with_agents.ebm=[]"])  # an energy model to fine-tune: the default one
     run_pipeline(cfg, tmp_path / "run", compose_stage=compose_train, progress=False)
     example = _load("online_finetune_with_trainer")
     out = example.main(tmp_path / "run" / "ebm" / "ebm_model.pt", out=tmp_path / "online", frames=40,

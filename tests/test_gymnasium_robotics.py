@@ -140,7 +140,7 @@ def test_ant_maze_env_and_its_generator_needs_an_expert(tmp_path, monkeypatch):
 
 def test_pipeline_runs_end_to_end_and_says_these_are_not_ogbench_numbers(tmp_path, compose_cfg, compose_train):
     cfg = compose_cfg("pipeline_smoke", [f"task={POINT}", f"data_dir={tmp_path / 'data'}",
-                                         f"cache_dir={tmp_path / 'cache'}"])
+                                         f"cache_dir={tmp_path / 'cache'}", "with_agents.ebm=[]"])
     results = run_pipeline(cfg, tmp_path / "run", compose_stage=compose_train, progress=False)
     assert results["task"] == POINT and set(results["evaluation"]) == {"hilp", "hilp_plan", "ebm"}
     assert (tmp_path / "data" / f"{POINT}-navigate.npz").is_file()

@@ -10,7 +10,8 @@ from torchrl_ebm.trainers.pipeline import run_pipeline
 
 
 def test_fine_tuning_trains_actor_and_energy_and_keeps_hilps_target_order(compose_cfg, compose_train, tmp_path):
-    cfg = compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}"])
+    cfg = compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}",
+                                         "with_agents.ebm=[]"])  # an energy model to fine-tune: the default one
     run_pipeline(cfg, tmp_path / "run", compose_stage=compose_train, progress=False)
     trainer, agent = make_online_trainer(tmp_path / "run" / "ebm" / "ebm_model.pt", frames_per_batch=20,
                                          total_frames=20, optim_steps_per_batch=1, batch_size=16, buffer_size=100,

@@ -134,6 +134,22 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
     assert published["latent_maze_spearman"] == saved["latent_maze_spearman"] and set(published["config"]) >= {"hilp", "ebm", "gcbc"}
     report = (pub / "report.md").read_text()  # written from the merged summary
     assert "| GCBC |" in report and "| EBM planner |" in report and "not published" in report
+    # the default chain is still published there: reused, with this run's agent, chain and top-level planner
+    # (the last publisher was gcbc)
+    reused = run_pipeline(compose_cfg("pipeline_smoke", common), fresh, compose_stage=compose_train, progress=False)
+    assert reused["published_from"] == str(pub) and reused["agent"] == "ebm"
+    assert reused["stages"] == ["hilp", "ebm", "ebm_paper"] and set(reused["other_stages"]) == {"gcbc"}
+    assert reused["planner"] == saved["planner"] and reused["basin"] == saved["basin"]
+    # a stage the published summary marks stale is not reused
+    from torchrl_ebm.trainers.pipeline import _published_summary, stage_overrides
+
+    default_cfg = compose_cfg("pipeline_smoke", common)
+    stage_cfgs = {st: compose_train(o) for st, o in stage_overrides(default_cfg, fresh).items()}
+    summary = json.loads((pub / "results.json").read_text())
+    assert _published_summary(pub, list(stage_cfgs), stage_cfgs, default_cfg) is not None
+    (pub / "results.json").write_text(json.dumps({**summary, "stale_stages": {"ebm": "trained on another hilp"}}))
+    assert _published_summary(pub, list(stage_cfgs), stage_cfgs, default_cfg) is None
+    (pub / "results.json").write_text(json.dumps(summary))
     # a baseline in the same folder (pipeline.py agent=gcbc): its own stage, and every method in the summary
     gcbc_cfg = compose_cfg("pipeline_smoke", [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}",
                                               "agent=gcbc"])
@@ -159,6 +175,14 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
     assert paper_stage["relabel"] is None and paper_stage["requires"]["hilp_checkpoint"]["sha256"] == \
         json.loads((run / "ebm" / "results.json").read_text())["requires"]["hilp_checkpoint"]["sha256"]
     assert (run / "figures" / "ebm_paper_energy_landscape.png").exists()
+    # the final agent's stage deleted (as the config-mismatch error suggests) while its companion is finished:
+    # only that stage is trained again, the companion (built on HILP, not on it) is kept
+    import shutil
+
+    shutil.rmtree(run / "ebm")
+    redone = run_pipeline(cfg, run, compose_stage=compose_train, progress=False)
+    assert (run / "ebm_paper" / "ebm_paper_model.pt").stat().st_mtime_ns == paper_mtime
+    assert redone["evaluation"]["ebm"]["per_task"] == saved["evaluation"]["ebm"]["per_task"]  # the same seeds
     # a stage trained on a model file that has since changed is left out of the summary, and said so
     gcbc_again = run_pipeline(gcbc_cfg, run, compose_stage=compose_train, progress=False)
     assert "ebm" in gcbc_again["other_stages"] and not gcbc_again["stale_stages"]

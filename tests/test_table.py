@@ -172,22 +172,28 @@ def test_latent_geometry_per_task_from_hilp_runs_and_pipeline_summaries(tmp_path
                 "final": {"hilp": {"overall": 0.1}, "latent_maze_correlation": {"spearman": 0.5}}})
     write("b", {"task": "pointmaze-giant-stitch", "seed": 1, "latent_maze_spearman": 0.7,
                 "evaluation": {"hilp": {"overall": 0.3}, "ebm": {"overall": 0.6}}})
-    write("c", {"task": "pointmaze-medium-navigate", "seed": 0, "agent": "gcbc", "final": {"gcbc": {"overall": 0.2}}})
+    write("c", {"task": "pointmaze-medium-navigate", "seed": 0, "agent": "gcbc", "final": {"gcbc": {"overall": 0.2},
+                "latent_maze_correlation": {"spearman": 0.1}}})  # not a HILP encoder's: left out
+    write("d", {"task": "PointMaze_Medium-v3", "seed": 0, "latent_maze_spearman": 0.9,
+                "evaluation": {"hilp": {"overall": 0.5}}})  # outside OGBench: marked in the table, not plotted
     paths = sorted(glob.glob(str(tmp_path / "**" / "results.json"), recursive=True))
-    assert representation(paths) == {"pointmaze-giant-stitch": {0: 0.5, 1: 0.7}}
+    want = {"pointmaze-giant-stitch": {0: 0.5, 1: 0.7}, "PointMaze_Medium-v3": {0: 0.9}}
+    assert representation(paths) == want
     info = table([str(tmp_path / "**" / "results.json")], tmp_path / "out")
-    assert info["spearman"] == {"pointmaze-giant-stitch": {0: 0.5, 1: 0.7}}
+    assert info["spearman"] == want
     md = (tmp_path / "out" / "table.md").read_text()
     # mean 0.6, population std 0.1; HILP's success over both seeds (10, 30), the energy planner's one seed
     assert "| pointmaze-giant-stitch | 0.600 ± 0.100 (2) | 20.0 ± 10.0 (2) | – | 60.0 ± 0.0 (1) |" in md
     assert (tmp_path / "out" / "latent_spearman.png").read_bytes()[:4] == b"\x89PNG"
+    assert "| PointMaze_Medium-v3 (gymnasium-robotics, not OGBench) | 0.900 ± 0.000 (1) |" in md.split("Latent geometry")[1]
+    assert md.split("Latent geometry")[1].index("pointmaze-giant-stitch") < md.split("Latent geometry")[1].index("PointMaze")
     # no HILP encoder among the runs: no section and no figure
     only = tmp_path / "only"
     (only / "c").mkdir(parents=True)
     (only / "c" / "results.json").write_text((tmp_path / "c" / "results.json").read_text())
-    table([str(only / "**" / "results.json")], tmp_path / "out2")
-    assert "Latent geometry" not in (tmp_path / "out2" / "table.md").read_text()
-    assert not (tmp_path / "out2" / "latent_spearman.png").exists()
+    table([str(only / "**" / "results.json")], tmp_path / "out")  # the same out folder: its old figure goes
+    assert "Latent geometry" not in (tmp_path / "out" / "table.md").read_text()
+    assert not (tmp_path / "out" / "latent_spearman.png").exists()
 
 
 def test_validation_settings_table_marks_the_best_per_task_and_model(tmp_path):
@@ -208,6 +214,10 @@ def test_validation_settings_table_marks_the_best_per_task_and_model(tmp_path):
                         "10 pairs x 20 |")
     assert lines[3].endswith("| ebm | defaults | 50.0 | 10 pairs x 20 |")
     assert "| hilp | defaults | **25.0** |" in lines[4]  # its own model: best of its group
+    # another policy on the same model competes only with its own settings
+    lines = validation_lines(files + [write("d.json", 0.9, [], policy="hilp_plan", model="run/ebm/ebm_model.pt")])
+    assert any("| hilp_plan | defaults | **90.0** |" in line for line in lines)
+    assert any("| ebm | planner.steps=3 | **75.0** |" in line for line in lines)
     assert validation_lines([]) == []
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"task": "pointmaze-large-navigate", "per_task": {"task1": 1.0}, "overall": 1.0}))

@@ -82,6 +82,7 @@ def test_custom_cells_equal_the_serial_env_of_custom_envs():
     from torchrl_ebm.envs import make_ogbench_env
 
     cells = [((1, 1), (6, 6)), ((6, 1), (1, 6)), ((1, 1), (6, 6))]
+    assert OGBenchVectorEnv(TASK, seed=0, max_episode_steps=3).task_ids == [1, 2, 3, 4, 5]
     vec = OGBenchVectorEnv(TASK, cells=cells, seed=4, max_episode_steps=12)
     ref = SerialEnv(3, [EnvCreator(partial(make_ogbench_env, TASK, init_ij=a, goal_ij=b, seed=4 + w,
                                            max_episode_steps=12)) for w, (a, b) in enumerate(cells)])
@@ -103,6 +104,13 @@ def test_custom_cells_equal_the_serial_env_of_custom_envs():
         OGBenchVectorEnv(TASK, cells=[((1, 1), (6, 6)), ((0, 0), (6, 6))])
     with pytest.raises(OGBenchInputError, match="cells must not be empty"):
         OGBenchVectorEnv(TASK, cells=[])
+    with pytest.raises(OGBenchInputError, match="needs both init_ij and goal_ij"):
+        OGBenchVectorEnv(TASK, cells=[((1, 1), None)])
+    with pytest.raises(OGBenchInputError, match="either task_ids or cells"):
+        OGBenchVectorEnv(TASK, [1], cells=cells[:1])
+    with pytest.raises(OGBenchInputError, match="needs both init_ij and goal_ij"):  # one cell given: the old message
+        evaluate_goal_policy(TensorDictModule(_Oracle(), in_keys=["observation", "goal"], out_keys=["action"]), TASK,
+                             episodes_per_task=1, init_ij=[1, 1], progress=False)
 
 
 def test_validation_pairs_evaluate_identically_with_both_backends():

@@ -33,7 +33,7 @@ class OGBenchVectorEnv(EnvBase):
 
     Args:
         task: task name or :class:`~torchrl_ebm.tasks.OGBenchTask`.
-        task_ids: the evaluation task (1..5) of each row (repeat ids for more episodes).
+        task_ids: the evaluation task (1..5) of each row (repeat ids for more episodes; default: 1..5).
 
     Keyword Args:
         cells: instead of ``task_ids``, the custom ``(init_ij, goal_ij)`` maze cells of each row (e.g.
@@ -54,7 +54,7 @@ class OGBenchVectorEnv(EnvBase):
     def __init__(
         self,
         task: OGBenchTask | str,
-        task_ids: Sequence[int] | None = tuple(range(1, NUM_EVAL_TASKS + 1)),
+        task_ids: Sequence[int] | None = None,
         *,
         cells: Sequence[tuple[Sequence[int], Sequence[int]]] | None = None,
         seed: int | None = None,
@@ -63,12 +63,24 @@ class OGBenchVectorEnv(EnvBase):
     ):
         task = get_task(task)
         if cells is not None:
-            cells = [(tuple(int(v) for v in a), tuple(int(v) for v in b)) for a, b in cells]
+            if task_ids is not None:
+                raise OGBenchInputError("give either task_ids or cells, not both")
+            checked = []
+            for row in cells:
+                try:
+                    a, b = row
+                    if a is None or b is None:
+                        raise TypeError
+                    checked.append((tuple(int(v) for v in a), tuple(int(v) for v in b)))
+                except (TypeError, ValueError):
+                    raise OGBenchInputError(f"each row of cells needs an init_ij and a goal_ij cell [i, j], got "
+                                            f"{row!r} (a custom task needs both init_ij and goal_ij)") from None
+            cells = checked
             if not cells:
                 raise OGBenchInputError("cells must not be empty")
             task_ids = [0] * len(cells)
         else:
-            task_ids = [int(k) for k in task_ids]
+            task_ids = list(range(1, NUM_EVAL_TASKS + 1)) if task_ids is None else [int(k) for k in task_ids]
             if not task_ids:
                 raise OGBenchInputError("task_ids must not be empty")
         steps = task.eval_episode_length if max_episode_steps is None else int(max_episode_steps)
@@ -81,13 +93,14 @@ class OGBenchVectorEnv(EnvBase):
             self._envs = [TaskResetWrapper(task.make_gym_env(), task_id=k) for k in task_ids]
         else:  # each cell checked by the wrapper (free cells of this maze); the envs built so far closed on error
             self._envs = []
-            try:
-                for init_ij, goal_ij in cells:
-                    self._envs.append(TaskResetWrapper(task.make_gym_env(), init_ij=init_ij, goal_ij=goal_ij))
-            except Exception:
-                for env in self._envs:
-                    env.close()
-                raise
+            for init_ij, goal_ij in cells:
+                raw = task.make_gym_env()
+                try:
+                    self._envs.append(TaskResetWrapper(raw, init_ij=init_ij, goal_ij=goal_ij))
+                except Exception:
+                    for env in [raw, *self._envs]:
+                        env.close()
+                    raise
         self.cells = cells
         self._raw = [e.unwrapped for e in self._envs]
         obs_dim = task.observation_dim

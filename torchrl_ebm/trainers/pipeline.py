@@ -58,6 +58,17 @@ def pipeline_chain(cfg: DictConfig, *, companions: bool = True) -> list[str]:
     return chain
 
 
+def _top_level_extras(stage_extras: dict[str, dict], chain: list[str], final: str) -> dict:
+    """The summary's top-level extras (HILP's Spearman, an energy model's planner and basin, ...): every
+    stage's, the companions' first, so the final agent's own chain has the last word (its planner and basin
+    are the top-level ones when two energy models share the folder)."""
+    own = agent_chain(final)
+    extras = {}
+    for stage in [s for s in chain if s not in own] + [s for s in own if s in chain]:
+        extras.update(stage_extras.get(stage, {}))
+    return extras
+
+
 def _common(cfg: DictConfig) -> list[str]:
     """The run's task, seed, size (every size field as set here), device, data folders and (when set)
     episodes per evaluation task, for each stage."""
@@ -232,8 +243,8 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     for i, stage in enumerate(chain):
         stage_dir, start, stage_cfg = run_dir / stage, time.perf_counter(), stage_cfgs[stage]
         if not model_file(stage_dir, stage).exists() or not (stage_dir / "results.json").exists():
-            for later in chain[i + 1:]:
-                if (run_dir / later / "results.json").exists():
+            for later in chain[i + 1:]:  # a finished stage built on this one would be left on an older model
+                if stage in agent_chain(later)[:-1] and (run_dir / later / "results.json").exists():
                     raise OGBenchInputError(
                         f"{run_dir / later} holds a {later} model trained on a previous {stage} model, which is "
                         f"missing or unfinished in {stage_dir}; delete {run_dir / later} too, or use another run folder")
@@ -248,14 +259,14 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     figures = _figures(cfg, run_dir, stages)
     walls["figures"] = time.perf_counter() - start
 
-    evaluation, extras, stage_extras = {}, {}, {}
-    own = agent_chain(final)  # the companions first, so the final agent's chain has the last word at the top level
-    for stage in [s for s in chain if s not in own] + own:  # a later stage's evaluation of a method (same episodes) wins
+    evaluation, stage_extras = {}, {}
+    for stage in chain:  # in training order (the report's rows); a later stage's evaluation of a method (same episodes) wins
         for key, value in stage_results[stage]["final"].items():
-            is_eval = isinstance(value, dict) and "per_task" in value
-            (evaluation if is_eval else extras)[key] = value
-            if not is_eval:
+            if isinstance(value, dict) and "per_task" in value:
+                evaluation[key] = value
+            else:
                 stage_extras.setdefault(stage, {})[key] = value
+    extras = _top_level_extras(stage_extras, chain, final)
     # other agents' finished stages in this folder (a run of pipeline.py agent=<other>, same task and
     # seed): their methods join the summary, so one folder per task and seed holds every agent
     others, stale = {}, {}
@@ -320,8 +331,13 @@ def _published_summary(publish: Path, chain: list[str], stage_cfgs: dict[str, Di
     check_published(publish / "results.json", {k: now.get(k) for k in _DATASET_FIELDS},
                     {k: recorded.get(k) for k in _DATASET_FIELDS})
     complete = True
+    stale = summary.get("stale_stages") or {}
     for stage in chain:
         if not (publish / stage / "results.json").is_file():
+            complete = False
+            continue
+        if stage in stale:  # trained on a model that was later replaced there: not this chain's result
+            print(f"{publish / stage}: stale in the published summary ({stale[stage]}); redone")
             complete = False
             continue
         config = _published_stage_config(publish, stage, summary)
@@ -332,10 +348,25 @@ def _published_summary(publish: Path, chain: list[str], stage_cfgs: dict[str, Di
         check_published(publish / stage / "results.json", OmegaConf.to_container(stage_cfgs[stage], resolve=True),
                         config, tuple(get_agent(stage).requires))
     if not complete:
+        missing = [s for s in chain if not (publish / s / "results.json").is_file()]
+        if missing and len(missing) < len(chain):
+            print(f"{publish}: stages {missing} of {chain} are not published (the models of the others are not "
+                  "published either): the chain is trained here")
         return None
     print(f"{summary.get('task')} seed {summary.get('seed')}: stages {chain} published in {publish} with these "
           f"settings (code {str((summary.get('code') or {}).get('commit', 'unrecorded'))[:10]}); not redone")
-    return {**summary, "published_from": str(publish)}
+    final = _final_agent(cfg)
+    # the summary as this run would have written it: its agent and chain, the final agent's extras on top
+    # (whoever published last may have been another agent of the same folder)
+    stage_extras = summary.get("stage_extras") or {}
+    out = {**summary, "agent": final, "stages": chain, "published_from": str(publish)}
+    out["other_stages"] = {k: v for k, v in (summary.get("other_stages") or {}).items() if k not in chain}
+    for s in [*summary.get("stages", []), *(summary.get("other_stages") or {})]:
+        if s not in chain and s not in out["other_stages"] and s not in stale:
+            out["other_stages"][s] = f"{s}/results.json"
+    out["artifacts"] = {k: v for k, v in (summary.get("artifacts") or {}).items() if k in chain}  # those recorded
+    out.update(_top_level_extras(stage_extras, chain, final))
+    return out
 
 
 def _publish(run_dir: Path, publish: Path, results: dict, stages: list[str]) -> None:

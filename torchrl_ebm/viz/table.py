@@ -74,9 +74,11 @@ def representation_lines(rho: dict[str, dict[int, float]], cells: dict, names: d
     lines = ["## Latent geometry: HILP's latent distances against maze distances", "",
              "| dataset | Spearman (latent vs shortest-path distance) | " +
              " | ".join(f"{names[m]} success" for m in shown) + " |", "|---" * (2 + len(shown)) + "|"]
-    for t in sorted(rho, key=_task_order):
+    ogbench = sorted((t for t in rho if get_task(t).source == "ogbench"), key=_task_order)
+    for t in ogbench + sorted((t for t in rho if t not in ogbench), key=_task_order):  # others below, marked
         v = np.array(list(rho[t].values()))
-        lines.append(f"| {t} | {v.mean():.3f} ± {v.std():.3f} ({len(v)}) | " +
+        label = t if t in ogbench else f"{t} ({get_task(t).source}, not OGBench)"
+        lines.append(f"| {label} | {v.mean():.3f} ± {v.std():.3f} ({len(v)}) | " +
                      " | ".join(fmt(cells.get((t, m))) for m in shown) + " |")
     lines += ["", "Spearman rank correlation between the latent distance of the HILP encoder and the BFS "
               "distance in the maze between dataset states (1: the latent space orders state pairs exactly as "
@@ -85,7 +87,7 @@ def representation_lines(rho: dict[str, dict[int, float]], cells: dict, names: d
 
 
 def plot_representation(rho: dict[str, dict[int, float]]):
-    """The latent/maze Spearman per task (mean over seeds, each seed a dot), coloured by dataset type."""
+    """The latent/maze Spearman per OGBench task (mean over seeds, each seed a dot), coloured by dataset type."""
     tasks = sorted(rho, key=_task_order)
     fig, ax = plt.subplots(figsize=(max(4.0, 0.9 * len(tasks) + 1.5), 4))
     colours = {"navigate": "C0", "stitch": "C1", "explore": "C2"}
@@ -336,21 +338,25 @@ def build_table(run_globs: list[str], out: str | Path, size: str | None = None, 
     out.mkdir(parents=True, exist_ok=True)
     tasks, methods, cells = summarise(collect(paths, size, names=names), names)
     rho = representation(paths, size)
+    ogbench_rho = {t: v for t, v in rho.items() if get_task(t).source == "ogbench"}
     write_table(out, tasks, methods, cells, published or {}, names, budgets(paths, size, names=names), rho)
     write_costs(out, costs(paths, size))
     ogbench_tasks = [t for t in tasks if get_task(t).source == "ogbench"]  # the plots are OGBench's figures
     plotted = [m for m in methods if any((t, m) in cells for t in ogbench_tasks)]
     save_figure(plot_maze_size(ogbench_tasks, plotted, cells, names), out / "success_vs_maze_size.png")
     save_figure(plot_categories(ogbench_tasks, plotted, cells, names), out / "success_per_category.png")
-    if rho:
-        save_figure(plot_representation(rho), out / "latent_spearman.png")
+    if ogbench_rho:  # the plot is OGBench's tasks' (the table lists the others too, marked)
+        save_figure(plot_representation(ogbench_rho), out / "latent_spearman.png")
+    else:  # none among these runs: no figure left from an earlier build of this folder
+        (out / "latent_spearman.png").unlink(missing_ok=True)
     return {"files": paths, "tasks": tasks, "methods": methods,
             "cells": {f"{t}/{m}": c for (t, m), c in cells.items()}, "spearman": rho}
 
 
 def validation_lines(paths: list[str]) -> list[str]:
     """The settings compared on the validation pairs: one row per ``recipes/evaluate.py pairs=validation``
-    file (``eval_<policy>_validation*.json``), grouped by task and model, the best of each group in bold.
+    file (``eval_<policy>_validation*.json``), grouped by task, model, policy and episodes, the best of each
+    group in bold.
     Settings are chosen here, never on the five evaluation tasks the results table reports."""
     rows = []
     for path in sorted(paths):
@@ -366,15 +372,17 @@ def validation_lines(paths: list[str]) -> list[str]:
                      "file": Path(path).name})
     if not rows:
         return []
+    def group(r):  # settings compete only on the same model, policy and episodes
+        return r["task"], r["model"], r["policy"], r["episodes"], r["pairs"]
+
     best = {}
     for r in rows:
-        key = (r["task"], r["model"])
-        best[key] = max(best.get(key, -1.0), r["rate"])
+        best[group(r)] = max(best.get(group(r), -1.0), r["rate"])
     lines = ["| task | model | policy | evaluation-time settings | success on the validation pairs (%) | episodes |",
              "|---|---|---|---|---|---|"]
-    for r in sorted(rows, key=lambda r: (_task_order(r["task"]), r["model"], -r["rate"])):
+    for r in sorted(rows, key=lambda r: (_task_order(r["task"]), r["model"], str(r["policy"]), -r["rate"])):
         rate = f"{r['rate']:.1f}"
-        if r["rate"] == best[(r["task"], r["model"])]:
+        if r["rate"] == best[group(r)]:
             rate = f"**{rate}**"
         lines.append(f"| {r['task']} | `{r['model']}` | {r['policy']} | {r['settings']} | {rate} | "
                      f"{r['pairs']} pairs x {r['episodes']} |")
