@@ -44,6 +44,13 @@ task_defaults:
     sizes: [cpu]
     stages:
       hilp: ["train.steps=${size.steps}"]
+  # the large and giant pointmazes: HILP trains the cpu size's full 50k steps. Chosen on large-navigate's
+  # validation pairs (seed 0; docs/results.md "Budgets per maze size"): 30k -> 50k steps raised the latent/maze
+  # Spearman 0.848 -> 0.943 and the energy planner 93.0 -> 100.0% (HILP-Plan 65.5 -> 87.0%, HILP 0 -> 30%)
+  - tasks: ["pointmaze-large-*", "pointmaze-giant-*"]
+    sizes: [cpu]
+    stages:
+      hilp: ["train.steps=${size.steps}"]
 overrides:
   hilp: []                # e.g. "train.steps=50000"
   ebm: []                 # e.g. "agent.target_offset=5"
