@@ -223,3 +223,22 @@ def test_validation_settings_table_marks_the_best_per_task_and_model(tmp_path):
     bad.write_text(json.dumps({"task": "pointmaze-large-navigate", "per_task": {"task1": 1.0}, "overall": 1.0}))
     with pytest.raises(OGBenchInputError, match="not a validation-pairs evaluation"):
         validation_lines([str(bad)])
+
+
+def test_each_category_averages_every_method_over_the_same_tasks():
+    from torchrl_ebm.viz.table import plot_categories
+
+    names = method_names()
+    cells = {("pointmaze-medium-navigate", "gcbc"): (10.0, 0, 1), ("pointmaze-large-navigate", "gcbc"): (40.0, 0, 1),
+             ("pointmaze-medium-navigate", "ebm"): (90.0, 0, 1),
+             ("pointmaze-medium-stitch", "gcbc"): (20.0, 0, 1), ("pointmaze-large-stitch", "ebm"): (60.0, 0, 1)}
+    tasks = sorted({t for t, _ in cells})
+    fig = plot_categories(tasks, ["gcbc", "ebm"], cells, names)
+    ax = fig.axes[0]
+    heights = [b.get_height() for b in ax.patches]  # gcbc's bars, then ebm's: [navigate, stitch] each
+    # navigate: both have medium only in common, so GCBC's large run is left out of its bar (10, not 25)
+    assert heights[0] == 10.0 and heights[2] == 90.0
+    # stitch: no task in common: each over its own, and the label says so
+    assert heights[1] == 20.0 and heights[3] == 60.0
+    labels = [t.get_text() for t in ax.get_xticklabels()]
+    assert labels == ["pointmaze\nnavigate\n(1 of 2 tasks)", "pointmaze\nstitch\n(tasks differ)"]

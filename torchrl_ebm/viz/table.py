@@ -308,17 +308,34 @@ def plot_maze_size(tasks, methods, cells, names):
 
 
 def plot_categories(tasks, methods, cells, names):
-    """Mean success per dataset category (navigate / stitch / explore), per method (paper Fig. 4)."""
+    """Mean success per dataset category (navigate / stitch / explore), per method (paper Fig. 4), every
+    method of a category over the same tasks (those all of them were run on; the label gives their count
+    when it is not every task of the category)."""
     # one group per (point / ant, category): the two families are never averaged together
     cats = [(a, c) for a in ("point", "ant") for c in ("navigate", "stitch", "explore")
             if any(get_task(t).agent == a and get_task(t).dataset_type == c for t in tasks)]
+    # within a category every method is averaged over the same tasks: those that every method with a value
+    # in the category has (a method run on more mazes would otherwise be averaged over other tasks); when
+    # they share none, each over its own, and the label says so
+    groups, labels = [], []
+    for a, c in cats:
+        in_cat = [t for t in tasks if get_task(t).agent == a and get_task(t).dataset_type == c]
+        have = [m for m in methods if any((t, m) in cells for t in in_cat)]
+        common = [t for t in in_cat if all((t, m) in cells for m in have)]
+        groups.append(common or None)
+        note = "" if len(common) == len(in_cat) else (
+            f"\n({len(common)} of {len(in_cat)} tasks)" if common else "\n(tasks differ)")
+        labels.append(f"{a}maze\n{c}{note}")
     fig, ax = plt.subplots(figsize=(6, 4))
     width = 0.8 / max(1, len(methods))
     for i, m in enumerate(methods):
-        ys = [np.mean([cells[(t, m)][0] for t in tasks if (t, m) in cells and get_task(t).dataset_type == c
-                       and get_task(t).agent == a] or [np.nan]) for a, c in cats]
+        ys = []
+        for (a, c), common in zip(cats, groups):
+            pool = common if common is not None else [t for t in tasks if get_task(t).agent == a
+                                                      and get_task(t).dataset_type == c]
+            ys.append(np.mean([cells[(t, m)][0] for t in pool if (t, m) in cells] or [np.nan]))
         ax.bar(np.arange(len(cats)) + i * width, ys, width, label=names[m])
-    ax.set_xticks(np.arange(len(cats)) + width * (len(methods) - 1) / 2, [f"{a}maze\n{c}" for a, c in cats])
+    ax.set_xticks(np.arange(len(cats)) + width * (len(methods) - 1) / 2, labels)
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(0, 100)
     ax.set_title("success per dataset category")
