@@ -65,17 +65,11 @@ class OGBenchVectorEnv(EnvBase):
         if cells is not None:
             if task_ids is not None:
                 raise OGBenchInputError("give either task_ids or cells, not both")
-            checked = []
-            for row in cells:
-                try:
-                    a, b = row
-                    if a is None or b is None:
-                        raise TypeError
-                    checked.append((tuple(int(v) for v in a), tuple(int(v) for v in b)))
-                except (TypeError, ValueError):
+            cells = list(cells)
+            for row in cells:  # the wrapper checks each cell (a free cell of this maze)
+                if len(row) != 2 or row[0] is None or row[1] is None:
                     raise OGBenchInputError(f"each row of cells needs an init_ij and a goal_ij cell [i, j], got "
-                                            f"{row!r} (a custom task needs both init_ij and goal_ij)") from None
-            cells = checked
+                                            f"{row!r} (a custom task needs both init_ij and goal_ij)")
             if not cells:
                 raise OGBenchInputError("cells must not be empty")
             task_ids = [0] * len(cells)
@@ -101,7 +95,6 @@ class OGBenchVectorEnv(EnvBase):
                     for env in [raw, *self._envs]:
                         env.close()
                     raise
-        self.cells = cells
         self._raw = [e.unwrapped for e in self._envs]
         obs_dim = task.observation_dim
         act_dim = int(self._raw[0].action_space.shape[0])

@@ -360,10 +360,8 @@ def _published_summary(publish: Path, chain: list[str], stage_cfgs: dict[str, Di
     # (whoever published last may have been another agent of the same folder)
     stage_extras = summary.get("stage_extras") or {}
     out = {**summary, "agent": final, "stages": chain, "published_from": str(publish)}
-    out["other_stages"] = {k: v for k, v in (summary.get("other_stages") or {}).items() if k not in chain}
-    for s in [*summary.get("stages", []), *(summary.get("other_stages") or {})]:
-        if s not in chain and s not in out["other_stages"] and s not in stale:
-            out["other_stages"][s] = f"{s}/results.json"
+    out["other_stages"] = {s: f"{s}/results.json" for s in [*summary.get("stages", []), *(summary.get("other_stages") or {})]
+                           if s not in chain and s not in stale}
     out["artifacts"] = {k: v for k, v in (summary.get("artifacts") or {}).items() if k in chain}  # those recorded
     out.update(_top_level_extras(stage_extras, chain, final))
     return out

@@ -19,6 +19,14 @@ from torchrl_ebm.viz.figures import plt, save_figure
 __all__ = ["build_table", "collect", "summarise", "representation", "validation_lines"]
 
 
+def _runs(paths: list[str], size: str | None = None):
+    """``(path, results)`` of each results.json in ``paths``, those of ``size`` only when it is given."""
+    for path in paths:
+        res = json.loads(Path(path).read_text())
+        if size is None or res.get("size") == size:
+            yield path, res
+
+
 def collect(paths: list[str], size: str | None = None, *, names: dict[str, str]) -> dict:
     """``{(task, method): {seed: overall success}}`` from results.json files (last file wins per key),
     for the methods in ``names``.
@@ -28,10 +36,7 @@ def collect(paths: list[str], size: str | None = None, *, names: dict[str, str])
     """
     table = defaultdict(dict)
     sizes = {}
-    for path in paths:
-        res = json.loads(Path(path).read_text())
-        if size is not None and res.get("size") != size:
-            continue
+    for path, res in _runs(paths, size):
         sizes.setdefault(res.get("size"), path)
         evaluation = res.get("evaluation") or res.get("final") or {}
         for method, ev in evaluation.items():
@@ -50,10 +55,7 @@ def representation(paths: list[str], size: str | None = None) -> dict[str, dict[
     (``latent_maze_spearman``); last file wins per task and seed, as in :func:`collect`. Whether the
     encoder's geometry collapses on stitch datasets and giant mazes is read from it."""
     out: dict[str, dict[int, float]] = defaultdict(dict)
-    for path in paths:
-        res = json.loads(Path(path).read_text())
-        if size is not None and res.get("size") != size:
-            continue
+    for path, res in _runs(paths, size):
         rho = res.get("latent_maze_spearman")
         if rho is None and res.get("agent") == "hilp":
             rho = ((res.get("final") or {}).get("latent_maze_correlation") or {}).get("spearman")
@@ -110,10 +112,7 @@ def budgets(paths: list[str], size: str | None = None, *, names: dict[str, str])
     """``{method: ["steps x batch, N episodes/task (size)", ...]}``: the distinct budgets behind each
     measured method (a pipeline file's methods take their stage's budget)."""
     out: dict[str, set] = defaultdict(set)
-    for path in paths:
-        res = json.loads(Path(path).read_text())
-        if size is not None and res.get("size") != size:
-            continue
+    for path, res in _runs(paths, size):
         if "final" not in res or "steps" not in res:  # a pipeline summary: its stage files carry the budgets
             continue
         for method, ev in res["final"].items():
@@ -132,10 +131,7 @@ def costs(paths: list[str], size: str | None = None) -> dict[tuple[str, str], li
     their own), the cost of each table cell on the machine the runs ran on."""
     out: dict[tuple[str, str], list[float]] = defaultdict(list)
     stacks_seen = set()
-    for path in paths:
-        res = json.loads(Path(path).read_text())
-        if size is not None and res.get("size") != size:
-            continue
+    for path, res in _runs(paths, size):
         task = get_task(res["task"]).name
         if "wall_seconds" in res:  # a pipeline summary: dataset and figures (its stages have their own files)
             for stage in ("dataset", "figures"):
