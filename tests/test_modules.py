@@ -192,3 +192,48 @@ def test_member_inference_runs_the_plain_chain_bitwise():
     with torch.no_grad():
         torch.testing.assert_close(enc.encode(x, member=1), with_grad, rtol=0, atol=0)
         assert enc.ensemble._inference_members[1][2] is not None  # the cached copy is a plain chain
+
+
+@pytest.mark.parametrize("factory", ["skill", "goal_const_std", "goal_learned_std"])
+def test_gaussian_actor_mean_path_writes_what_the_library_path_writes(factory, monkeypatch):
+    """The direct mean path of GaussianActor (deterministic / mean / mode, or no interaction type set) writes
+    the same keys and tensors as ProbabilisticActor's own path; sampling and log-probs take the library's path."""
+    from tensordict.nn import InteractionType, set_interaction_type
+    from torchrl.modules import IndependentNormal, ProbabilisticActor
+
+    from torchrl_ebm.modules import GaussianActor, make_goal_actor
+
+    torch.manual_seed(0)
+    if factory == "skill":
+        actor, extra = make_skill_actor(3, 4, 2, num_cells=(16, 16)), "skill"
+    else:
+        actor, extra = make_goal_actor(3, 4, 2, num_cells=(16, 16), const_std=factory == "goal_const_std"), "goal"
+    assert isinstance(actor, GaussianActor) and isinstance(actor, ProbabilisticActor)
+    td = TensorDict({"observation": torch.randn(5, 3), extra: torch.randn(5, 4)}, batch_size=[5])
+    library = ProbabilisticActor.forward  # the path the fast one replaces
+    built = []  # distributions built: none on the mean path
+    init = IndependentNormal.__init__
+    monkeypatch.setattr(IndependentNormal, "__init__", lambda self, *a, **k: (built.append(1), init(self, *a, **k))[1])
+    for kind in (None, InteractionType.DETERMINISTIC, InteractionType.MEAN, InteractionType.MODE):
+        with set_interaction_type(kind) if kind is not None else torch.no_grad():
+            fast = actor(td.clone())
+            assert not built, kind
+            slow = library(actor, td.clone())
+            assert built, kind
+            built.clear()
+        assert sorted(fast.keys()) == sorted(slow.keys()) == sorted(["observation", extra, "loc_raw", "loc", "scale",
+                                                                      "action"])
+        for key in slow.keys():
+            assert torch.equal(fast[key], slow[key]), (kind, key)
+        assert torch.equal(fast["action"], fast["loc"])
+    # gradients flow through the mean path to the mean network (a deterministic-action loss may use it)
+    out = actor(td.clone())
+    out["action"].sum().backward()
+    assert all(p.grad is not None for n, p in actor.named_parameters() if "log_std" not in n and "scale" not in n)
+    # sampling takes the library's path: actions differ from the mean, and log-probs are written on request
+    with set_interaction_type(InteractionType.RANDOM):
+        sampled = actor(td.clone())
+    assert not torch.equal(sampled["action"], sampled["loc"])
+    actor.module[-1].return_log_prob = True
+    with set_interaction_type(InteractionType.DETERMINISTIC):
+        assert any("log_prob" in str(k) for k in actor(td.clone()).keys())

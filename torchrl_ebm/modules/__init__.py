@@ -3,6 +3,7 @@ from torchrl_ebm.modules.bilinear import BilinearCritic
 from torchrl_ebm.modules.direct import DirectTensorDictModule
 from torchrl_ebm.modules.energy import composed_energy, composed_energy_and_grad, composed_value_and_grad, TransitionEnergy
 from torchrl_ebm.modules.ensemble import StackedEnsemble
+from torchrl_ebm.modules.gaussian_actor import GaussianActor
 from torchrl_ebm.modules.goal_actor import make_goal_actor
 from torchrl_ebm.modules.hiql import GoalRepresentation, HIQLPolicy, HIQLValue, LengthNormalize
 from torchrl_ebm.modules.hilbert import hilbert_value, HilbertEncoder
@@ -29,6 +30,7 @@ __all__ = [
     "StackedEnsemble",
     "HilbertEncoder",
     "hilbert_value",
+    "GaussianActor",
     "make_goal_actor",
     "make_skill_actor",
     "make_skill_critic",

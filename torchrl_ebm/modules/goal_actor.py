@@ -1,18 +1,16 @@
-"""OGBench's goal-conditioned actor pi(a | s, g) (``GCActor``), as a TorchRL ``ProbabilisticActor``."""
+"""OGBench's goal-conditioned actor pi(a | s, g) (``GCActor``), as a TorchRL ``ProbabilisticActor`` (:class:`GaussianActor`)."""
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
 
 import torch
-from tensordict.nn import TensorDictSequential
 from tensordict.nn.distributions import AddStateIndependentNormalScale
 from tensordict.utils import NestedKey
 from torch import nn
-from torchrl.data import Bounded
-from torchrl.modules import IndependentNormal, ProbabilisticActor
 
 from torchrl_ebm.modules.direct import DirectTensorDictModule
+from torchrl_ebm.modules.gaussian_actor import GaussianActor
 from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp, variance_scaling_uniform_
 
 __all__ = ["make_goal_actor"]
@@ -37,7 +35,7 @@ def make_goal_actor(
     observation_key: NestedKey = "observation",
     goal_key: NestedKey = "goal",
     action_key: NestedKey = "action",
-) -> ProbabilisticActor:
+) -> GaussianActor:
     """OGBench's ``GCActor``: Gaussian ``N(mu(s, g), diag(sigma^2))`` on ``[observation, goal]``.
 
     Trunk: GELU MLP with the last hidden layer activated, no LayerNorm (OGBench's ``MLP(...,
@@ -61,11 +59,9 @@ def make_goal_actor(
     nn.init.zeros_(head.bias)
     scale = _UnitScale() if const_std else AddStateIndependentNormalScale(
         action_dim, scale_mapping="exp", scale_lb=math.exp(LOG_STD_MIN))
-    module = TensorDictSequential(
+    return GaussianActor(
         DirectTensorDictModule(ConcatInputs(nn.Sequential(trunk, head)), in_keys=[observation_key, goal_key],
                                out_keys=["loc_raw"]),
         DirectTensorDictModule(scale, in_keys=["loc_raw"], out_keys=["loc", "scale"]),
+        action_dim, action_key=action_key,
     )
-    return ProbabilisticActor(module, in_keys=["loc", "scale"], out_keys=[action_key],
-                              spec=Bounded(-1.0, 1.0, shape=(action_dim,)), distribution_class=IndependentNormal,
-                              return_log_prob=False)

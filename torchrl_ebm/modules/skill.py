@@ -5,15 +5,15 @@ import math
 from collections.abc import Sequence
 
 from tensordict import TensorDict, TensorDictBase
-from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from tensordict.nn import TensorDictModuleBase
 from tensordict.nn.distributions import AddStateIndependentNormalScale
 from tensordict.utils import NestedKey
 from torch import nn
-from torchrl.data import Bounded
-from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
+from torchrl.modules import ValueOperator
 
 from torchrl_ebm.modules.ensemble import StackedEnsemble
 from torchrl_ebm.modules.direct import DirectTensorDictModule
+from torchrl_ebm.modules.gaussian_actor import GaussianActor
 from torchrl_ebm.modules.mlp import ConcatInputs, FullPrecisionLinear, make_mlp, variance_scaling_uniform_
 
 __all__ = ["make_skill_actor", "make_skill_critic", "make_skill_value", "SkillCritic", "EnsembleValue"]
@@ -30,8 +30,8 @@ def make_skill_actor(
     observation_key: NestedKey = "observation",
     skill_key: NestedKey = "skill",
     action_key: NestedKey = "action",
-) -> ProbabilisticActor:
-    """HILP's skill actor as a ``ProbabilisticActor``: Gaussian ``N(mu(s, z), diag(sigma^2))``.
+) -> GaussianActor:
+    """HILP's skill actor as a ``ProbabilisticActor`` (:class:`GaussianActor`): Gaussian ``N(mu(s, z), diag(sigma^2))``.
 
     Trunk: ReLU MLP with the last hidden layer activated, no LayerNorm (``jaxrl_m`` ``Policy``);
     mean head initialised at 1e-2 scale; a learnable state-independent log-std initialised at 0
@@ -56,21 +56,14 @@ def make_skill_actor(
     variance_scaling_uniform_(head.weight, 1e-2)  # OGBench's / HILP's default_init(1e-2)
     nn.init.zeros_(head.bias)
     loc_net = ConcatInputs(nn.Sequential(trunk, head))
-    module = TensorDictSequential(
+    return GaussianActor(
         DirectTensorDictModule(loc_net, in_keys=[observation_key, skill_key], out_keys=["loc_raw"]),
         DirectTensorDictModule(
             AddStateIndependentNormalScale(action_dim, scale_mapping="exp", scale_lb=math.exp(LOG_STD_MIN)),
             in_keys=["loc_raw"],
             out_keys=["loc", "scale"],
         ),
-    )
-    return ProbabilisticActor(
-        module,
-        in_keys=["loc", "scale"],
-        out_keys=[action_key],
-        spec=Bounded(-1.0, 1.0, shape=(action_dim,)),
-        distribution_class=IndependentNormal,
-        return_log_prob=False,
+        action_dim, action_key=action_key,
     )
 
 
