@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
@@ -161,3 +162,38 @@ def test_midpoint_planner_equals_the_recursion_written_out():
         score = torch.maximum((candidates[None] - z_s[:, None]).norm(dim=-1), (candidates[None] - expected[:, None]).norm(dim=-1))
         expected = candidates[score.topk(10, dim=-1, largest=False).indices].mean(-2)
     torch.testing.assert_close(planner(z_s, z_g), expected)
+
+
+def test_recorded_paths_are_the_episodes_walked():
+    """record_paths keeps the xy path of the first m episodes of each task: it starts at the reset state, ends
+    (then NaN) when the episode does, a reached goal lies within the success radius of its last point, and
+    recording changes no episode."""
+    from torchrl_ebm.errors import OGBenchInputError
+    from torchrl_ebm.tasks import get_task
+
+    oracle = TensorDictModule(_Oracle(), in_keys=["observation", "goal"], out_keys=["action"])
+    kwargs = dict(episodes_per_task=3, task_ids=[1, 4], seed=2, max_episode_steps=400, progress=False)
+    plain = evaluate_goal_policy(oracle, "pointmaze-medium-navigate", **kwargs)
+    res = evaluate_goal_policy(oracle, "pointmaze-medium-navigate", record_paths=3, **kwargs)
+    two = evaluate_goal_policy(oracle, "pointmaze-medium-navigate", record_paths=2, **kwargs)["paths"]
+    assert "paths" not in plain and set(res["paths"]) == {"task1", "task4"}
+    assert {k: v for k, v in res.items() if k not in ("paths", "seconds")} == \
+        {k: v for k, v in plain.items() if k != "seconds"}
+    radius = get_task("pointmaze-medium-navigate").goal_tolerance
+    for name, rec in res["paths"].items():
+        xy, goal, success = rec["xy"], rec["goal"], rec["success"]
+        assert xy.shape[0] == goal.shape[0] == success.shape[0] == 3 and xy.shape[2] == 2
+        assert success.all()  # the oracle reaches every goal
+        np.testing.assert_array_equal(two[name]["xy"], xy[:2, :two[name]["xy"].shape[1]])  # the first episodes
+        steps = []
+        for path, g in zip(xy, goal):
+            real = ~np.isnan(path).any(-1)
+            length = int(real.sum())
+            assert real[:length].all() and not real[length:].any()  # NaN only after the episode's end
+            steps.append(length - 1)
+            assert np.linalg.norm(path[length - 1] - g) <= radius + 1e-5
+            assert np.linalg.norm(path[0] - g) > radius  # it started away from the goal
+            assert np.abs(np.diff(path[:length], axis=0)).max() < 1.0  # one step moves the point a little
+        assert np.mean(steps) == pytest.approx(res["episode_lengths"][name])  # each recorded episode: as long as it lasted
+    with pytest.raises(OGBenchInputError, match="record_paths"):
+        evaluate_goal_policy(oracle, "pointmaze-medium-navigate", record_paths=-1, **kwargs)

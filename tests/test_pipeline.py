@@ -60,9 +60,14 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
     assert "| EBM planner |" in report and "| HILP |" in report and "| HILP-Plan |" in report
     assert "| EBM planner (paper: trajectory goals) |" in report
     for name in ("energy_landscape", "latent_plan", "latent_distance", "hilp_curves", "ebm_curves",
-                 "ebm_paper_energy_landscape", "ebm_paper_curves"):
+                 "ebm_paper_energy_landscape", "ebm_paper_curves", "rollouts_hilp", "rollouts_hilp_plan", "rollouts_ebm",
+                 "rollouts_ebm_paper"):
         png = run / "figures" / f"{name}.png"
         assert png.read_bytes()[:4] == b"\x89PNG" and f"figures/{name}.png" in report
+    # each stage's final evaluation drew its methods' episodes; results.json holds no paths
+    assert (run / "hilp" / "figures" / "rollouts_hilp_plan.png").is_file()
+    assert (run / "ebm" / "figures" / "rollouts_ebm.png").is_file()
+    assert "paths" not in json.dumps(json.loads((run / "ebm" / "results.json").read_text())["final"])
 
     # The numbers of this run, as tests/data/record_pipeline_smoke.py recorded them in
     # tests/data/pipeline_smoke_reference.json (model and checkpoint tensors as sum / norm / first values,

@@ -99,10 +99,18 @@ def test_evaluate_checkpoint(small_navigate, cfg, compose_cfg, data_dir, tmp_pat
     saved = json.loads(Path(out["output"]).read_text())
     assert saved["policy"] == "hilp_plan" and saved["agent"] == "hilp" and saved["episodes_per_task"] == 2
     assert saved["checkpoint_step"] == 20 and set(saved["per_task"]) == {f"task{k}" for k in range(1, 6)}
+    # the episodes drawn beside the JSON (record_paths, default 10: here both episodes of each task), no paths in it
+    assert saved["figure"] == str(Path(out["output"]).with_suffix(".png")) and Path(saved["figure"]).is_file()
+    assert "paths" not in saved
+    assert (tmp_path / "run" / "figures" / "rollouts_hilp.png").is_file()  # the training's final evaluation drew its own
     # a custom start/goal cell pair instead of the evaluation tasks
     out = evaluate_checkpoint(compose_cfg("evaluate", [f"checkpoint={model}", "init_ij=[1,1]", "goal_ij=[1,2]",
                                                        f"output={tmp_path / 'custom.json'}", *common]))
     assert set(out["per_task"]) == {"custom"} and out["init_ij"] == [1, 1] and out["policy"] == "hilp"
+    assert out["figure"] == str(tmp_path / "custom.png")
+    out = evaluate_checkpoint(compose_cfg("evaluate", [f"checkpoint={model}", "record_paths=0",
+                                                       f"output={tmp_path / 'nofig.json'}", *common]))
+    assert "figure" not in out and not (tmp_path / "nofig.png").exists()
     # the maze's validation pairs (where settings are chosen): one entry per pair, its own file
     out = evaluate_checkpoint(compose_cfg("evaluate", [f"checkpoint={model}", "pairs=validation",
                                                        "episodes_per_task=1", "max_episode_steps=5",

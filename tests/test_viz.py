@@ -1,10 +1,12 @@
+import numpy as np
+import pytest
 import torch
 
 from torchrl_ebm.maze import maze_layout
 from torchrl_ebm.modules import HilbertEncoder, TransitionEnergy
 from torchrl_ebm.planning import EnergyPlanner
 from torchrl_ebm.viz import plot_energy_landscape, plot_latent_distance_map, plot_latent_plan, plot_learning_curves, \
-    save_figure
+    plot_rollouts, save_figure
 
 
 def test_figures_are_written(tmp_path):
@@ -27,6 +29,18 @@ def test_figures_are_written(tmp_path):
     (scalars / "loss.csv").write_text("1,3.0\n2,2.0\n2,1.5\n")  # a resumed run repeats step 2: last wins
     (scalars / "val" / "loss.csv").write_text("2,2.5\n")
     figs["curves"] = plot_learning_curves(scalars, ["loss", "missing"])
+    path = np.stack([np.linspace(0, 20, 30), np.linspace(0, 20, 30)], -1)
+    paths = {f"task{k}": {"xy": np.stack([path, np.where(np.arange(30)[:, None] < 10, path, np.nan)]),
+                          "goal": np.array([[20.0, 20.0], [20.0, 20.0]]), "success": np.array([True, False])}
+             for k in range(1, 7)}
+    figs["rollouts"] = plot_rollouts(paths, layout)
+    visible = [a for a in figs["rollouts"].axes if a.get_visible()]
+    assert len(visible) == 6 and len(figs["rollouts"].axes) == 10  # 2 rows of 5 panels, 4 hidden
+    assert visible[0].get_title() == "task1: 1/2 reached"
+    assert [line.get_color() for line in visible[0].lines] == ["tab:green", "tab:red"]
+    assert len(visible[0].lines[1].get_xdata()) == 10  # the NaN tail of an ended episode is not drawn
+    with pytest.raises(ValueError, match="at least one task"):
+        plot_rollouts({}, layout)
     assert figs["curves"].axes[0].lines[0].get_ydata().tolist() == [3.0, 1.5]
     for name, fig in figs.items():
         path = save_figure(fig, tmp_path / f"{name}.png")

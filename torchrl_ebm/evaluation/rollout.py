@@ -35,6 +35,7 @@ def evaluate_goal_policy(
     goal_ij: Sequence[int] | None = None,
     pairs: Sequence | None = None,
     skip_finished: bool = True,
+    record_paths: int = 0,
 ) -> dict:
     """Success rates of a goal-conditioned policy on a task's evaluation tasks (OGBench protocol).
 
@@ -66,16 +67,25 @@ def evaluate_goal_policy(
             ``cells``).
         skip_finished: call the policy only on the episodes still running (default); ``False``
             calls it on every row at every step (a constant batch, e.g. to time the policy).
+        record_paths: record the xy path (the observation's first two entries: the point's or the ant's
+            position) of the first ``record_paths`` episodes of each task, for
+            :func:`~torchrl_ebm.viz.plot_rollouts` (0: none). Recording reads the env's outputs only: the
+            episodes are the same.
 
     Returns:
         ``{"per_task": {"task1": rate, ...}, "overall": mean over tasks, "episodes_per_task",
         "episode_lengths": {"task1": mean length, ...}, "env_steps", "seconds"}``; for the ant also
         ``"turned_over": {"task1": fraction, ...}``, the episodes in which the ant ended up on its back
-        (:func:`~torchrl_ebm.tasks.turned_over` at some step before the episode ended).
+        (:func:`~torchrl_ebm.tasks.turned_over` at some step before the episode ended). With
+        ``record_paths``, also ``"paths": {"task1": {"xy": [m, T + 1, 2] array (NaN after the episode's
+        end), "goal": [m, 2], "success": [m] bool}, ...}`` (numpy arrays: not JSON; pop it before writing
+        the result).
     """
     task = get_task(task)
     if episodes_per_task < 1:
         raise OGBenchInputError(f"episodes_per_task must be >= 1, got {episodes_per_task}")
+    if isinstance(record_paths, bool) or not isinstance(record_paths, int) or record_paths < 0:
+        raise OGBenchInputError(f"record_paths must be an integer >= 0, got {record_paths!r}")
     steps = task.eval_episode_length if max_episode_steps is None else int(max_episode_steps)
     custom = init_ij is not None or goal_ij is not None
     if custom and pairs is not None:
@@ -109,9 +119,16 @@ def evaluate_goal_policy(
     # ant: whether an episode turned the ant onto its back (it cannot right itself): the usual failure
     turned = torch.zeros(n, dtype=torch.bool, device=device) if task.agent == "ant" else None
     env_steps = 0
+    # rows whose paths are recorded: the first record_paths episodes of each task
+    recorded = [w for k in task_ids for w in [i for i, t in enumerate(worker_tasks) if t == int(k)][:record_paths]]
+    rec_rows = torch.tensor(recorded, dtype=torch.long, device=device)
+    xy_steps, goal_xy = [], None
     try:
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
             td: TensorDictBase = env.reset()
+            if recorded:
+                xy_steps.append(td.get("observation")[rec_rows, :2].cpu())
+                goal_xy = td.get("goal")[rec_rows, :2].cpu()
             for t in tqdm(range(steps), desc=f"eval {task.name}", disable=not progress, leave=False):
                 running = ~finished
                 if not skip_finished or bool(running.all()):
@@ -128,6 +145,10 @@ def evaluate_goal_policy(
                 env_steps += int((~finished).sum())
                 done = td.get(("next", "done")).reshape(n) & ~finished
                 success |= done & td.get(("next", "success")).reshape(n)
+                if recorded:  # NaN once an episode has ended (its final position is the last real point)
+                    xy = td.get(("next", "observation"))[rec_rows, :2].cpu().clone()
+                    xy[finished[rec_rows].cpu()] = float("nan")
+                    xy_steps.append(xy)
                 if turned is not None:
                     turned |= ~finished & turned_over(td.get(("next", "observation"))).reshape(n)
                 length[done] = t + 1
@@ -140,10 +161,11 @@ def evaluate_goal_policy(
         env.close()
     ids, success, length = torch.tensor(worker_tasks), success.cpu(), length.cpu()
     turned = None if turned is None else turned.cpu()
+    names = {int(k): "custom" if custom else (f"pair{int(k)}" if pairs is not None else f"task{int(k)}")
+             for k in task_ids}
     per_task, lengths, turned_per_task = {}, {}, {}
     for k in task_ids:
-        mask = ids == int(k)
-        name = "custom" if custom else (f"pair{int(k)}" if pairs is not None else f"task{int(k)}")
+        mask, name = ids == int(k), names[int(k)]
         per_task[name] = success[mask].float().mean().item()
         lengths[name] = length[mask].float().mean().item()
         if turned is not None:
@@ -158,4 +180,9 @@ def evaluate_goal_policy(
     }
     if turned is not None:
         out["turned_over"] = turned_per_task
+    if recorded:
+        xy_all, goals = torch.stack(xy_steps, 1).numpy(), goal_xy.numpy()  # [rows, T + 1, 2], [rows, 2]
+        rec_ids, rec_success = ids[recorded].numpy(), success[recorded].numpy()
+        out["paths"] = {names[int(k)]: {"xy": xy_all[rec_ids == int(k)], "goal": goals[rec_ids == int(k)],
+                                        "success": rec_success[rec_ids == int(k)]} for k in task_ids}
     return out

@@ -13,6 +13,7 @@ from torchrl_ebm.checkpoint import atomic_write_text
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.evaluation import evaluate_goal_policy, validation_pairs
 from torchrl_ebm.tasks import get_task
+from torchrl_ebm.trainers.offline import save_rollout_figures
 from torchrl_ebm.trainers.runtime import resolve_device
 
 __all__ = ["evaluate_checkpoint"]
@@ -23,7 +24,9 @@ def evaluate_checkpoint(cfg: DictConfig) -> dict:
     first method) with ``cfg.agent_overrides`` applied to its config (dotlist, e.g.
     ``planner.steps=3``), on the task's evaluation tasks, on the custom ``init_ij`` -> ``goal_ij``
     cell pair, or (``pairs=validation``) on the maze's validation pairs (where settings are chosen),
-    and writes ``eval_<policy>[_validation].json`` next to the checkpoint (or to ``cfg.output``)."""
+    and writes ``eval_<policy>[_validation].json`` next to the checkpoint (or to ``cfg.output``), with
+    ``cfg.record_paths`` (default 10) also the first episodes of each task drawn over the maze, the same
+    path with ``.png`` (:func:`~torchrl_ebm.viz.plot_rollouts`)."""
     device = resolve_device(cfg.device)
     overrides = OmegaConf.from_dotlist(list(cfg.agent_overrides)) if cfg.agent_overrides else None
     agent = load_agent(cfg.checkpoint, device=device, config_overrides=overrides)
@@ -42,14 +45,19 @@ def evaluate_checkpoint(cfg: DictConfig) -> dict:
         if cells:
             raise OGBenchInputError("pairs=validation replaces init_ij / goal_ij: give one or the other")
         cells = {"pairs": validation_pairs(task.maze)}
+    record = cfg.get("record_paths", 0) or 0
     result = evaluate_goal_policy(policy, task, episodes_per_task=cfg.episodes_per_task, seed=cfg.seed,
-                                  max_episode_steps=cfg.max_episode_steps, **cells)
+                                  max_episode_steps=cfg.max_episode_steps, record_paths=record, **cells)
+    paths = result.pop("paths", None)
     out = {"task": task.name, "agent": agent.name, "policy": policy_name, "checkpoint": str(cfg.checkpoint),
            "checkpoint_step": agent.step, **cells, **result, "config": OmegaConf.to_container(cfg, resolve=True)}
     suffix = "_validation" if pairs == "validation" else ""
     if cfg.agent_overrides:  # one file per setting tried (the validation pairs are where settings are compared)
         suffix += "_" + hashlib.sha256(" ".join(map(str, cfg.agent_overrides)).encode()).hexdigest()[:8]
     path = Path(cfg.output) if cfg.output else Path(cfg.checkpoint).with_name(f"eval_{policy_name}{suffix}.json")
+    if paths:
+        out["figure"] = str(save_rollout_figures({policy_name: {"paths": paths}}, task, path.parent,
+                                                 name=path.with_suffix(".png").name)[policy_name])
     atomic_write_text(path, json.dumps(out, indent=2))
     out["output"] = str(path)
     return out

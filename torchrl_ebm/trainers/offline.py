@@ -26,7 +26,8 @@ from torchrl_ebm.trainers.runtime import autocast, log_metrics, MetricMeans, res
 
 _RNG = GlobalRNGState()
 
-__all__ = ["OfflineTrainer", "train", "evaluate_agent", "model_file", "flat_evaluation", "update_step", "loss_terms"]
+__all__ = ["OfflineTrainer", "train", "evaluate_agent", "save_rollout_figures", "model_file", "flat_evaluation",
+           "update_step", "loss_terms"]
 
 
 def model_file(run_dir: str | Path, agent_name: str) -> Path:
@@ -46,19 +47,42 @@ def flat_evaluation(final: dict) -> dict[str, float]:
     return out
 
 
+#: episodes per task whose paths the final evaluation draws (``figures/rollouts_<method>.png`` in the run folder)
+ROLLOUT_FIGURE_EPISODES = 10
+
+
+def save_rollout_figures(final: dict, task, out_dir: Path, *, title: str = "", name: str = "rollouts_{method}.png"
+                         ) -> dict[str, Path]:
+    """Pops each method's ``"paths"`` from an evaluation result (:func:`evaluate_agent` with ``record_paths``) and
+    saves ``out_dir / name.format(method=...)`` (:func:`~torchrl_ebm.viz.plot_rollouts`); returns ``{method: path}``."""
+    from torchrl_ebm.viz import plot_rollouts, save_figure
+
+    saved = {}
+    for method, result in final.items():
+        paths = result.pop("paths", None) if isinstance(result, dict) else None
+        if paths:
+            n = len(next(iter(paths.values()))["success"])
+            fig = plot_rollouts(paths, task.layout(), title=f"{task.name}: {method}, the first {n} evaluation episodes "
+                                                            f"of each task{title} (green: reached the goal)")
+            saved[method] = save_figure(fig, Path(out_dir) / name.format(method=method))
+    return saved
+
+
 def evaluate_agent(agent: Agent, data: OfflineData, *, episodes_per_task: int, seed: int,
                    max_episode_steps: int | None = None, methods: list[str] | None = None,
-                   progress: bool = True) -> dict:
+                   progress: bool = True, record_paths: int = 0) -> dict:
     """Every evaluation policy of ``agent`` on the task's evaluation tasks (OGBench protocol, through
     :func:`~torchrl_ebm.evaluation.evaluate_goal_policy`, the same episodes for each), then the
     agent's :meth:`~torchrl_ebm.agents.Agent.evaluation_extras`. Runs in eval mode and in a forked
     RNG: evaluating changes neither the model nor the training's random stream, and gives what
-    ``recipes/evaluate.py`` gives on the saved model."""
+    ``recipes/evaluate.py`` gives on the saved model. ``record_paths``: each method's result also holds
+    the ``"paths"`` of its first ``record_paths`` episodes per task (see ``evaluate_goal_policy``)."""
     with torch.random.fork_rng(), _eval_mode(agent):
         out = {}
         for name, policy in agent.policies(data, methods):
             out[name] = evaluate_goal_policy(policy, agent.task, episodes_per_task=episodes_per_task, seed=seed,
-                                             max_episode_steps=max_episode_steps, progress=progress)
+                                             max_episode_steps=max_episode_steps, progress=progress,
+                                             record_paths=record_paths)
         out.update(agent.evaluation_extras(data, seed=seed))
     return out
 
@@ -277,10 +301,17 @@ class OfflineTrainer:
             bar.close()
         return step, False
 
-    def _evaluate(self, agent: Agent, data: OfflineData, seed: int, progress: bool) -> dict:
+    def _evaluate(self, agent: Agent, data: OfflineData, seed: int, progress: bool, figures_dir: Path | None = None
+                  ) -> dict:
+        """The evaluation; with ``figures_dir`` (the final one) also the rollout figures of the first
+        :data:`ROLLOUT_FIGURE_EPISODES` episodes per task (recording them changes no episode)."""
         ec = self.cfg.eval
-        return evaluate_agent(agent, data, episodes_per_task=int(ec.episodes_per_task), seed=seed,
-                              max_episode_steps=ec.max_episode_steps, progress=progress)
+        out = evaluate_agent(agent, data, episodes_per_task=int(ec.episodes_per_task), seed=seed,
+                             max_episode_steps=ec.max_episode_steps, progress=progress,
+                             record_paths=ROLLOUT_FIGURE_EPISODES if figures_dir is not None else 0)
+        if figures_dir is not None:
+            save_rollout_figures(out, self.task, figures_dir, title=f", seed {seed}")
+        return out
 
     def _recorded_config(self, seed: int) -> dict:
         """The config results.json records: the run's, with this seed and the agent as trained."""
@@ -392,7 +423,7 @@ class OfflineTrainer:
             return {"stopped_at": step}
         seconds = time.perf_counter() - start
         save_agent(model_file(self.run_dir, agent.name), agent, step=step)
-        final = self._evaluate(agent, data, cfg.seed, progress=self.progress)
+        final = self._evaluate(agent, data, cfg.seed, progress=self.progress, figures_dir=self.run_dir / "figures")
         log_metrics(logger, flat_evaluation(final), step)
         return self._results(agent, self.run_dir, cfg.seed, step, final, train_seconds_this_run=seconds,
                              history=history)
@@ -468,7 +499,7 @@ class OfflineTrainer:
             _RNG.load_state_dict(streams[i])  # evaluate from this seed's stream, as its own run would
             run = self.run_dir / f"seed{s}"
             save_agent(model_file(run, agent.name), agent, step=step)
-            final = self._evaluate(agent, data, s, progress=self.progress)
+            final = self._evaluate(agent, data, s, progress=self.progress, figures_dir=run / "figures")
             log_metrics(logger, {f"seed{s}/{k}": v for k, v in flat_evaluation(final).items()}, step)
             out[s] = self._results(agent, run, s, step, final, history=histories[s],
                                    trained_with={"seed_stack": seeds, "train_seconds_all_seeds": seconds})

@@ -11,7 +11,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_ebm.agents import file_digest, get_agent, load_agent, method_names
-from torchrl_ebm.checkpoint import atomic_write_text
+from torchrl_ebm.checkpoint import atomic_copy, atomic_write_text
 from torchrl_ebm.data import OGBenchExperienceReplay
 from torchrl_ebm.data.generation import dataset_paths, generate_dataset
 from torchrl_ebm.envs import make_ogbench_env
@@ -162,8 +162,16 @@ def _figures(cfg: DictConfig, run_dir: Path, stages: dict[str, Path]) -> dict[st
         cls = get_agent(stage)
         figs[f"{stage}_curves"] = plot_learning_curves(stage_dir / "logs" / "scalars", list(cls.curve_metrics),
                                                        title=f"{cls.method_names.get(stage, stage)} training")
-    return {name: str(save_figure(fig, run_dir / "figures" / f"{name}.png").relative_to(run_dir))
-            for name, fig in figs.items()}
+    out = {name: str(save_figure(fig, run_dir / "figures" / f"{name}.png").relative_to(run_dir))
+           for name, fig in figs.items()}
+    for stage, stage_dir in stages.items():  # each stage's rollout figures (its final evaluation drew them)
+        for src in sorted((stage_dir / "figures").glob("rollouts_*.png")):
+            if src.stem not in out:  # a method evaluated by two stages (the same episodes): the first stage's
+                dst = run_dir / "figures" / src.name
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                atomic_copy(src, dst)
+                out[src.stem] = str(dst.relative_to(run_dir))
+    return out
 
 
 def write_report(run_dir: Path, results: dict) -> None:

@@ -1,4 +1,4 @@
-"""The run figures: energy landscape, latent plan, latent-distance map, learning curves."""
+"""The run figures: energy landscape, latent plan, latent-distance map, learning curves, evaluation rollouts."""
 from __future__ import annotations
 
 import csv
@@ -17,7 +17,7 @@ from torchrl_ebm.maze import MazeLayout  # noqa: E402
 from torchrl_ebm.viz.maze_plot import draw_maze  # noqa: E402
 
 __all__ = ["plot_energy_landscape", "plot_latent_plan", "plot_latent_distance_map", "plot_learning_curves",
-           "save_figure"]
+           "plot_rollouts", "save_figure"]
 
 
 def save_figure(fig, path: str | Path) -> Path:
@@ -147,4 +147,35 @@ def plot_learning_curves(scalars_dir: str | Path, names: list[str], *, title: st
     if title:
         fig.suptitle(title)
     fig.tight_layout()
+    return fig
+
+
+def plot_rollouts(paths: dict, layout: MazeLayout, *, title: str = ""):
+    """The recorded evaluation episodes of each task over the maze (``evaluate_goal_policy(record_paths=m)``'s
+    ``"paths"``): each episode's xy path, green when it succeeded and red when it did not, its start (circle)
+    and the goal (star); the panel title gives the recorded episodes' success count. Where a policy fails
+    (a wall it pushes into, a corridor it never enters, an ant that turns over and stops) shows at a glance.
+    """
+    names = list(paths)
+    if not names:
+        raise ValueError("plot_rollouts needs the paths of at least one task")
+    cols = min(5, len(names))
+    rows = -(-len(names) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.4 * rows), layout="constrained", squeeze=False)
+    for ax in axes.flat[len(names):]:
+        ax.set_visible(False)
+    for ax, name in zip(axes.flat, names):
+        rec = paths[name]
+        xy, goal, success = np.asarray(rec["xy"]), np.asarray(rec["goal"]), np.asarray(rec["success"], dtype=bool)
+        draw_maze(ax, layout)
+        for path, ok in zip(xy, success):
+            path = path[~np.isnan(path).any(-1)]
+            ax.plot(path[:, 0], path[:, 1], c="tab:green" if ok else "tab:red", lw=0.9, alpha=0.75, zorder=2)
+            ax.scatter(*path[0], marker="o", s=18, c="white", edgecolors="black", linewidths=0.6, zorder=3)
+        for g in np.unique(goal, axis=0):
+            ax.scatter(*g, marker="*", s=120, c="gold", edgecolors="black", linewidths=0.6, zorder=4)
+        ax.set_title(f"{name}: {int(success.sum())}/{len(success)} reached", fontsize=9)
+        ax.set_xlabel("")
+        ax.set_ylabel("")
+    fig.suptitle(title or "evaluation episodes (green: reached the goal; red: did not)")
     return fig
