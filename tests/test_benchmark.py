@@ -1,9 +1,13 @@
 """The benchmark: every registered agent's update timed through the trainer's step, FLOPs counted by hand."""
+import os
 import sys
 
+import pytest
 import torch
+from omegaconf import OmegaConf
 
-from torchrl_ebm.trainers.benchmark import FlopCounter, run_benchmark, to_markdown
+from torchrl_ebm.trainers.benchmark import FlopCounter, reference_cpus, reference_steps_per_second, run_benchmark, \
+    to_markdown
 
 
 def test_flop_counter_counts_a_matmul():
@@ -67,3 +71,16 @@ def test_the_reference_is_timed_in_the_run_and_ratios_come_from_it(compose_cfg, 
     assert "error" in out["reference"]["runs"]["gcbc/cpu"] and "reference" not in out["sizes"]["cpu"]["gcbc"]
     assert "Reference gcbc/cpu failed" in to_markdown(out)
     assert "evaluation" not in out and "Evaluation" not in to_markdown(out)  # eval_agent: null
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="CPU affinity is Linux-only")
+def test_the_reference_runs_on_as_many_cpus_as_ours(tmp_path):
+    """A thread budget pins the reference's process to that many CPUs (XLA's flags alone do not confine it)."""
+    script = tmp_path / "update_throughput.py"  # reports the CPUs it may run on as its rate
+    script.write_text("import os, sys, json\nprint(json.dumps({'agent': sys.argv[1], 'size': sys.argv[2], "
+                      "'steps_per_s': len(os.sched_getaffinity(0))}))\n")
+    ref = OmegaConf.create({"python": sys.executable, "impls": str(tmp_path), "script": str(script)})
+    one = reference_steps_per_second(ref, "gciql", "cpu", threads=1)
+    assert one["steps_per_s"] == 1 and one["cpus"] == reference_cpus(1) and len(one["cpus"]) == 1
+    free = reference_steps_per_second(ref, "gciql", "cpu")
+    assert free["steps_per_s"] == len(os.sched_getaffinity(0)) and free["cpus"] is None

@@ -30,7 +30,7 @@ from torchrl_ebm.trainers.offline import loss_terms, update_step
 from torchrl_ebm.trainers.runtime import autocast
 
 __all__ = ["FlopCounter", "matmul_peak_gflops", "synthetic_batch", "run_benchmark", "to_markdown",
-           "reference_steps_per_second"]
+           "reference_steps_per_second", "reference_cpus"]
 
 
 class FlopCounter(TorchDispatchMode):
@@ -193,19 +193,34 @@ def _entry(agent: str, precision: str) -> str:
     return agent if precision == "float32" else f"{agent}_{precision}"
 
 
+def reference_cpus(threads: int | None) -> list[int] | None:
+    """The CPUs the JAX reference is pinned to for a ``threads`` budget: the first ``threads`` of this
+    process's allowed CPUs (None: no budget, or no CPU affinity on this platform)."""
+    if not threads or not hasattr(os, "sched_getaffinity"):
+        return None
+    return sorted(os.sched_getaffinity(0))[: int(threads)]
+
+
 def reference_steps_per_second(ref: DictConfig, agent: str, size: str, threads: int | None = None) -> dict:
     """OGBench's own JAX ``agent`` timed now, on this machine, by ``ref.script`` (``update_throughput.py``
     of ``../shared/reference/jax_reference``) run with ``ref.python`` (an interpreter with jax, flax,
     optax, distrax, ml_collections) and ``PYTHONPATH=ref.impls`` (OGBench's ``impls/``), as a subprocess:
-    ``{"agent", "size", "steps_per_s"}``, or ``{"error": ...}`` when it fails."""
+    ``{"agent", "size", "steps_per_s", "cpus"}``, or ``{"error": ...}`` when it fails.
+
+    With ``threads`` (the budget ours runs at), the subprocess is pinned to ``threads`` CPUs
+    (:func:`reference_cpus`; ``cpus`` records them) besides XLA's thread flags: the flags alone do not
+    confine XLA (on a 2-core machine its GCIQL update ran 40-52 steps/s at ``intra_op_parallelism_threads=1``
+    and 30-33 pinned to one core), so a 1-thread comparison without the pin gave the reference two cores."""
     env = {**os.environ, "PYTHONPATH": str(ref.impls), "JAX_PLATFORMS": "cpu"}
     if threads:  # the same thread budget as ours
         env["XLA_FLAGS"] = (f"--xla_cpu_multi_thread_eigen={'true' if threads > 1 else 'false'} "
                             f"intra_op_parallelism_threads={threads}")
+    cpus = reference_cpus(threads)
     try:
         done = subprocess.run([str(ref.python), str(ref.script), agent, size], env=env, cwd=str(ref.impls),
-                              capture_output=True, text=True, timeout=float(ref.get("timeout_s", 600)))
-    except (OSError, subprocess.TimeoutExpired) as err:
+                              capture_output=True, text=True, timeout=float(ref.get("timeout_s", 600)),
+                              preexec_fn=(lambda: os.sched_setaffinity(0, cpus)) if cpus else None)
+    except (OSError, subprocess.TimeoutExpired, subprocess.SubprocessError) as err:
         return {"agent": agent, "size": size, "error": f"{type(err).__name__}: {err}"}
     lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
     if done.returncode != 0 or not lines:
@@ -215,7 +230,7 @@ def reference_steps_per_second(ref: DictConfig, agent: str, size: str, threads: 
         float(out["steps_per_s"])
     except (ValueError, KeyError, TypeError) as err:
         return {"agent": agent, "size": size, "error": f"unreadable output {lines[-1][:200]!r} ({err})"}
-    return out
+    return {**out, "cpus": cpus}
 
 
 def _reference_ready(ref: DictConfig | None) -> str | None:
@@ -315,7 +330,10 @@ def to_markdown(res: dict) -> str:
                 else "") + ".",
              *([f"MKL's Intel path (torchrl_ebm.cpu): {'on' if mkl['active'] else 'off'} ({mkl['reason']})."]
                if (mkl := res["machine"].get("mkl_intel_path")) else []),
-             f"Reference (OGBench's JAX agents): {res.get('reference', {}).get('status', 'not set up')}.", "",
+             f"Reference (OGBench's JAX agents): {res.get('reference', {}).get('status', 'not set up')}"
+             + (f", pinned to CPU(s) {', '.join(map(str, pinned))} (the torch thread budget)."
+                if (pinned := next((r.get("cpus") for r in res.get("reference", {}).get("runs", {}).values()
+                                    if r.get("cpus")), None)) else "."), "",
              "| size | agent | precision | steps/s | GFLOP/step | GFLOP/s | % of peak | reference (JAX, steps/s) | ratio "
              "| reference GFLOP/step | ratio per FLOP |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
