@@ -194,6 +194,6 @@ def test_recorded_paths_are_the_episodes_walked():
             assert np.linalg.norm(path[length - 1] - g) <= radius + 1e-5
             assert np.linalg.norm(path[0] - g) > radius  # it started away from the goal
             assert np.abs(np.diff(path[:length], axis=0)).max() < 1.0  # one step moves the point a little
-        assert np.mean(steps) == pytest.approx(res["episode_lengths"][name])  # each recorded episode: as long as it lasted
+        assert np.mean(steps) == pytest.approx(res["episode_lengths"][name])  # each episode: as long as it lasted
     with pytest.raises(OGBenchInputError, match="record_paths"):
         evaluate_goal_policy(oracle, "pointmaze-medium-navigate", record_paths=-1, **kwargs)

@@ -28,8 +28,9 @@ class GaussianActor(ProbabilisticActor):
     default, ``DETERMINISTIC``, applies), :meth:`forward` runs the two parameter modules and writes ``loc`` as
     the action, without building the distribution object and the sequence machinery around it. Why the
     library's path does not serve as is: at a batch-1 decision, building the ``Independent(Normal)`` and
-    dispatching through ``ProbabilisticTensorDictSequential`` cost about as much as the actor's three matmuls
-    (~0.2 ms of a ~1.2 ms planner decision on our 2-core machines). The written tensors are the ones the
+    dispatching through ``ProbabilisticTensorDictSequential`` cost ~0.08 ms, as much as the actor's three
+    matmuls (a 0.78 -> 0.70 ms EBM planner decision and 0.23 -> 0.15 ms GCBC on our 2-core machines, one
+    thread; ``docs/results.md``). The written tensors are the ones the
     library's path writes (``loc_raw``, ``loc``, ``scale`` and the action; tested equal). Sampling
     (``RANDOM``), ``return_log_prob``, a ``tensordict_out`` or extra arguments take ``ProbabilisticActor``'s
     own path.
@@ -64,7 +65,8 @@ class GaussianActor(ProbabilisticActor):
         return kind in _MEAN_TYPES
 
     def forward(self, tensordict: TensorDictBase = None, tensordict_out: TensorDictBase | None = None, **kwargs):
-        if tensordict is None or tensordict_out is not None or kwargs or self.module[-1].return_log_prob or not self._mean_action():
+        library = tensordict is None or tensordict_out is not None or kwargs or self.module[-1].return_log_prob
+        if library or not self._mean_action():
             return super().forward(tensordict, tensordict_out, **kwargs)
         loc_module, scale_module = self.module[0]
         tensordict = scale_module(loc_module(tensordict))
