@@ -75,3 +75,23 @@ def test_the_shipped_expert_walks_the_ant_along_commanded_directions():
                                noise=task.action_noise, goal_tolerance=task.goal_tolerance, seed=0,
                                episode_index=i).goals_reached for i in range(10)]
     assert sum(reached) >= 5  # a goal 4 cells (16 m) away within 200 steps (16 of 20 episodes when trained)
+
+
+def test_the_generator_queries_the_expert_for_its_deterministic_action():
+    """AntDirectionPolicy computes the action from the mean network directly; it is the actor's own
+    DETERMINISTIC output (TanhNormal's deterministic sample), also where tanh saturates."""
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from torchrl_ebm.experts import DEFAULT_ANT_EXPERT
+
+    actor, policy = load_ant_expert(DEFAULT_ANT_EXPERT), AntDirectionPolicy(DEFAULT_ANT_EXPERT)
+    rng = np.random.default_rng(0)
+    for scale in (1.0, 1e3):  # 1e3: inputs far outside the data, so that tanh saturates and the clamp acts
+        for _ in range(5):
+            ob, direction = scale * rng.standard_normal(29), rng.standard_normal(2)
+            x = torch.from_numpy(np.concatenate([ob[2:], direction]).astype(np.float32))[None]
+            with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+                want = actor(TensorDict(observation=x, batch_size=[1]))["action"][0].numpy().astype(np.float64)
+            np.testing.assert_array_equal(policy(ob, direction), want)
+    assert np.abs(policy(1e3 * np.ones(29), np.ones(2))).max() < 1.0  # never exactly +-1 (the safe tanh)

@@ -235,9 +235,24 @@ def load_ant_expert(path: str | Path) -> ProbabilisticActor:
     return actor.eval()
 
 
+def _deterministic_action(actor: ProbabilisticActor, observation: torch.Tensor) -> torch.Tensor:
+    """The deterministic action of a :func:`make_sac_actor` actor, ``[*B, 29] -> [*B, 8]``, computed from its
+    mean network directly: ``tanh(loc)`` clamped to ``+-(1 - resolution)``, which is what torchrl's
+    ``TanhNormal(low=-1, high=1).deterministic_sample`` gives (its safe tanh transform of the Gaussian's mean;
+    equal to the actor's own ``DETERMINISTIC`` output, tested). Why not the actor's own call: it writes five
+    tensordict entries through ``TensorDictModule`` and builds the distribution, 1.2 ms per batch-1 call on
+    our 2-core machines against 0.13 ms for the network, and the generator calls it at every step of every
+    antmaze episode (3.4x the simulator's step)."""
+    params = actor.module[0][0].module(observation)  # the trunk and the [mean, log_std] head of make_sac_actor
+    loc = params.chunk(2, -1)[0]
+    lim = 1.0 - torch.finfo(loc.dtype).resolution
+    return loc.tanh().clamp(-lim, lim)
+
+
 class AntDirectionPolicy(DirectionPolicy):
-    """The generator's ant policy: the expert's deterministic action (``tanh`` of its mean) on
-    ``[ant state without xy (27), direction (2)]``, as OGBench queries it (temperature 0)."""
+    """The generator's ant policy: the expert's deterministic action (``tanh`` of its mean,
+    :func:`_deterministic_action`) on ``[ant state without xy (27), direction (2)]``, as OGBench queries
+    it (temperature 0)."""
 
     def __init__(self, path: str | Path):
         self.path = str(path)
@@ -250,9 +265,9 @@ class AntDirectionPolicy(DirectionPolicy):
         if self._actor is None:
             self._actor = load_ant_expert(self.path)
         ob = np.concatenate([np.asarray(observation, dtype=np.float32)[2:], np.asarray(direction, dtype=np.float32)])
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            td = self._actor(TensorDict(observation=torch.from_numpy(ob)[None], batch_size=[1]))
-        return td["action"][0].numpy().astype(np.float64)
+        with torch.no_grad():
+            action = _deterministic_action(self._actor, torch.from_numpy(ob)[None])
+        return action[0].numpy().astype(np.float64)
 
 
 def resolve_expert(task, expert=None) -> DirectionPolicy | None:
