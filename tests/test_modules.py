@@ -226,6 +226,9 @@ def test_gaussian_actor_mean_path_writes_what_the_library_path_writes(factory, m
         for key in slow.keys():
             assert torch.equal(fast[key], slow[key]), (kind, key)
         assert torch.equal(fast["action"], fast["loc"])
+    # keyword tensors return the outputs, as ProbabilisticActor's dispatch does
+    outputs = actor(observation=td["observation"], **{extra: td[extra]})
+    assert isinstance(outputs, tuple) and len(outputs) == 4 and torch.equal(outputs[-1], slow["action"])
     # gradients flow through the mean path to the mean network (a deterministic-action loss may use it)
     out = actor(td.clone())
     out["action"].sum().backward()

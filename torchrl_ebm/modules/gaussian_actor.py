@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictSequential
+from tensordict.nn import skip_existing, TensorDictSequential
 from tensordict.utils import NestedKey
 from torchrl.data import Bounded
 from torchrl.envs.utils import exploration_type, ExplorationType
@@ -26,14 +26,15 @@ class GaussianActor(ProbabilisticActor):
     :meth:`get_dist` as with any ``ProbabilisticActor``. One difference, for speed: when the action is the
     distribution's mean (the interaction type is ``DETERMINISTIC``, ``MEAN`` or ``MODE``, or none is set and the
     default, ``DETERMINISTIC``, applies), :meth:`forward` runs the two parameter modules and writes ``loc`` as
-    the action, without building the distribution object and the sequence machinery around it. Why the
+    the action, without building the distribution object and the sequence machinery around it (the
+    parameter modules run outside ``set_interaction_type``, which they do not read). Why the
     library's path does not serve as is: at a batch-1 decision, building the ``Independent(Normal)`` and
     dispatching through ``ProbabilisticTensorDictSequential`` cost ~0.08 ms, as much as the actor's three
     matmuls (a 0.78 -> 0.70 ms EBM planner decision and 0.23 -> 0.15 ms GCBC on our 2-core machines, one
     thread; ``docs/results.md``). The written tensors are the ones the
     library's path writes (``loc_raw``, ``loc``, ``scale`` and the action; tested equal). Sampling
-    (``RANDOM``), ``return_log_prob``, a ``tensordict_out`` or extra arguments take ``ProbabilisticActor``'s
-    own path.
+    (``RANDOM``), ``return_log_prob``, a ``tensordict_out``, keyword tensors (``actor(observation=...)``),
+    extra arguments and ``set_skip_existing(True)`` take ``ProbabilisticActor``'s own path.
 
     Args:
         loc_module: writes ``"loc_raw"``.
@@ -65,7 +66,9 @@ class GaussianActor(ProbabilisticActor):
         return kind in _MEAN_TYPES
 
     def forward(self, tensordict: TensorDictBase = None, tensordict_out: TensorDictBase | None = None, **kwargs):
-        library = tensordict is None or tensordict_out is not None or kwargs or self.module[-1].return_log_prob
+        if tensordict is None:  # keyword tensors: tensordict's dispatch builds the tensordict
+            return super().forward(**kwargs)
+        library = tensordict_out is not None or kwargs or self.module[-1].return_log_prob or skip_existing()
         if library or not self._mean_action():
             return super().forward(tensordict, tensordict_out, **kwargs)
         loc_module, scale_module = self.module[0]

@@ -13,6 +13,7 @@ import platform
 import statistics
 import subprocess
 import time
+import warnings
 from collections.abc import Callable
 
 import torch
@@ -209,19 +210,29 @@ def reference_steps_per_second(ref: DictConfig, agent: str, size: str, threads: 
 
     With ``threads`` (the budget ours runs at), the subprocess is pinned to ``threads`` CPUs
     (:func:`reference_cpus`; ``cpus`` records them) besides XLA's thread flags: the flags alone do not
-    confine XLA (on a 2-core machine its GCIQL update ran 40-52 steps/s at ``intra_op_parallelism_threads=1``
-    and 30-33 pinned to one core), so a 1-thread comparison without the pin gave the reference two cores."""
+    confine XLA (on a 2-core machine its GCIQL update ran 47-50 steps/s with or without
+    ``intra_op_parallelism_threads=1``, 30-33 pinned to one core), so a 1-thread comparison without the pin
+    gave the reference two cores."""
     env = {**os.environ, "PYTHONPATH": str(ref.impls), "JAX_PLATFORMS": "cpu"}
     if threads:  # the same thread budget as ours
         env["XLA_FLAGS"] = (f"--xla_cpu_multi_thread_eigen={'true' if threads > 1 else 'false'} "
                             f"intra_op_parallelism_threads={threads}")
     cpus = reference_cpus(threads)
+    if cpus is not None and len(cpus) < int(threads):
+        warnings.warn(f"threads={threads} but only {len(cpus)} CPUs are available: the reference is pinned to {cpus}")
+    # pinned by narrowing this thread's CPU mask while the child starts (it inherits the mask), then restoring
+    # it: thread-safe, unlike a preexec_fn in a process that already runs torch's threads
+    saved = os.sched_getaffinity(0) if cpus else None
     try:
+        if cpus:
+            os.sched_setaffinity(0, cpus)
         done = subprocess.run([str(ref.python), str(ref.script), agent, size], env=env, cwd=str(ref.impls),
-                              capture_output=True, text=True, timeout=float(ref.get("timeout_s", 600)),
-                              preexec_fn=(lambda: os.sched_setaffinity(0, cpus)) if cpus else None)
-    except (OSError, subprocess.TimeoutExpired, subprocess.SubprocessError) as err:
+                              capture_output=True, text=True, timeout=float(ref.get("timeout_s", 600)))
+    except (OSError, subprocess.TimeoutExpired) as err:
         return {"agent": agent, "size": size, "error": f"{type(err).__name__}: {err}"}
+    finally:
+        if saved is not None:
+            os.sched_setaffinity(0, saved)
     lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
     if done.returncode != 0 or not lines:
         return {"agent": agent, "size": size, "error": (done.stderr.strip().splitlines() or ["no output"])[-1]}

@@ -56,8 +56,9 @@ def evaluate_checkpoint(cfg: DictConfig) -> dict:
         suffix += "_" + hashlib.sha256(" ".join(map(str, cfg.agent_overrides)).encode()).hexdigest()[:8]
     path = Path(cfg.output) if cfg.output else Path(cfg.checkpoint).with_name(f"eval_{policy_name}{suffix}.json")
     if paths:
+        literal = path.with_suffix(".png").name.replace("{", "{{").replace("}", "}}")  # no format fields in the name
         out["figure"] = str(save_rollout_figures({policy_name: {"paths": paths}}, task, path.parent,
-                                                 name=path.with_suffix(".png").name)[policy_name])
+                                                 name=literal)[policy_name])
     atomic_write_text(path, json.dumps(out, indent=2))
     out["output"] = str(path)
     return out

@@ -4,6 +4,7 @@ from __future__ import annotations
 import contextlib
 import json
 import time
+import warnings
 from pathlib import Path
 
 import torch
@@ -310,7 +311,13 @@ class OfflineTrainer:
                              max_episode_steps=ec.max_episode_steps, progress=progress,
                              record_paths=ROLLOUT_FIGURE_EPISODES if figures_dir is not None else 0)
         if figures_dir is not None:
-            save_rollout_figures(out, self.task, figures_dir, title=f", seed {seed}")
+            try:
+                save_rollout_figures(out, self.task, figures_dir, title=f", seed {seed}")
+            except Exception as err:  # a figure never costs a finished training its results
+                warnings.warn(f"the rollout figures of {self.task.name} were not drawn ({type(err).__name__}: {err})")
+            for result in out.values():
+                if isinstance(result, dict):
+                    result.pop("paths", None)
         return out
 
     def _recorded_config(self, seed: int) -> dict:
