@@ -197,3 +197,55 @@ def test_recorded_paths_are_the_episodes_walked():
         assert np.mean(steps) == pytest.approx(res["episode_lengths"][name])  # each episode: as long as it lasted
     with pytest.raises(OGBenchInputError, match="record_paths"):
         evaluate_goal_policy(oracle, "pointmaze-medium-navigate", record_paths=-1, **kwargs)
+
+
+def test_goal_pose_replaces_only_the_goals_body_the_policy_sees():
+    from types import SimpleNamespace
+
+    from torchrl_ebm import OGBenchInputError
+    from torchrl_ebm.evaluation.goal_pose import GoalPose, with_goal_pose
+
+    seen = []
+
+    class Recorder(nn.Module):
+        def forward(self, observation, goal):
+            seen.append((observation.clone(), goal.clone()))
+            return torch.zeros(*observation.shape[:-1], 8)
+
+    plain = TensorDictModule(Recorder(), in_keys=["observation", "goal"], out_keys=["action"])
+    kw = dict(episodes_per_task=2, task_ids=[1, 2], max_episode_steps=6, progress=False)
+    base = evaluate_goal_policy(plain, "antmaze-medium-navigate", **kw)
+    env_goals = [g for _, g in seen]
+    seen.clear()
+    res = evaluate_goal_policy(with_goal_pose(plain, "current", "antmaze-medium-navigate"), "antmaze-medium-navigate",
+                               **kw)
+    # the env is untouched (same episodes, same success test); the policy saw the goal's xy and its own body
+    assert res["per_task"] == base["per_task"] and res["episode_lengths"] == base["episode_lengths"]
+    assert len(seen) == len(env_goals)
+    for (obs, goal), env_goal in zip(seen, env_goals):
+        assert torch.equal(goal[:, :2], env_goal[:, :2]) and torch.equal(goal[:, 2:], obs[:, 2:])
+        assert not torch.equal(goal, env_goal)
+    # a fixed pose: the dataset's first state's body, every row and step alike
+    first = torch.arange(29, dtype=torch.float32)
+    data = SimpleNamespace(dataset=[{"observation": first}])
+    seen.clear()
+    evaluate_goal_policy(with_goal_pose(plain, "dataset", "antmaze-medium-navigate", data), "antmaze-medium-navigate",
+                         **kw)
+    for (_, goal), env_goal in zip(seen, env_goals):
+        assert torch.equal(goal[:, :2], env_goal[:, :2]) and torch.equal(goal[:, 2:], first[2:].expand(len(goal), 27))
+    # the module alone: a new tensor, the input goal untouched
+    td = TensorDict({"goal": torch.zeros(3, 5), "observation": torch.ones(3, 5)}, [3])
+    goal_in = td["goal"]
+    assert torch.equal(GoalPose(torch.full((3,), 7.0))(td)["goal"][:, 2:], torch.full((3, 3), 7.0))
+    assert torch.equal(goal_in, torch.zeros(3, 5))
+    # "env" / None: the policy itself; bad modes, a pointmaze (its observation is its position), no dataset
+    assert with_goal_pose(plain, "env", "antmaze-medium-navigate") is plain
+    assert with_goal_pose(plain, None, "pointmaze-medium-navigate") is plain
+    with pytest.raises(OGBenchInputError, match="goal_pose must be one of"):
+        with_goal_pose(plain, "standing", "antmaze-medium-navigate")
+    with pytest.raises(OGBenchInputError, match="position only"):
+        with_goal_pose(plain, "current", "pointmaze-medium-navigate")
+    with pytest.raises(OGBenchInputError, match="needs the task's dataset"):
+        with_goal_pose(plain, "dataset", "antmaze-medium-navigate")
+    with pytest.raises(OGBenchInputError, match="3 pose entries for a 4-D goal"):
+        GoalPose(torch.zeros(3))(TensorDict({"goal": torch.zeros(1, 4)}, [1]))

@@ -122,6 +122,8 @@ def test_evaluate_checkpoint(small_navigate, cfg, compose_cfg, data_dir, tmp_pat
     with pytest.raises(OGBenchInputError, match="not a free cell"):
         evaluate_checkpoint(compose_cfg("evaluate", [f"checkpoint={model}", "init_ij=[0,0]", "goal_ij=[1,2]",
                                                      *common]))
+    with pytest.raises(OGBenchInputError, match="position only"):  # goal_pose is for goals with a body (antmaze)
+        evaluate_checkpoint(compose_cfg("evaluate", [f"checkpoint={model}", "goal_pose=current", *common]))
     with pytest.raises(OGBenchInputError, match="no policy 'ebm'"):
         evaluate_checkpoint(compose_cfg("evaluate", [f"checkpoint={model}", "policy=ebm", *common]))
     with pytest.raises(OGBenchInputError, match="not found"):

@@ -16,6 +16,7 @@ seed: 0
 device: cpu              # cpu | cuda: where the policy runs (the simulation stays on the CPU)
 threads: null
 output: null             # null: eval_<policy>.json next to the checkpoint
+goal_pose: null          # antmaze: the goal's 27 body entries the policy sees: null / env (OGBench's info["goal"]) | dataset (the dataset's first state, HILP's evaluation) | current (the ant's own)
 record_paths: 10         # draw the first N episodes of each task over the maze: <output>.png beside the JSON (0: none)
 data:                    # dataset states (hilp_plan's candidate subgoals)
   data_dir: null

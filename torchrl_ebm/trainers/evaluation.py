@@ -12,6 +12,7 @@ from torchrl_ebm.agents import load_agent, OfflineData
 from torchrl_ebm.checkpoint import atomic_write_text
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.evaluation import evaluate_goal_policy, validation_pairs
+from torchrl_ebm.evaluation.goal_pose import with_goal_pose
 from torchrl_ebm.tasks import get_task
 from torchrl_ebm.trainers.offline import save_rollout_figures
 from torchrl_ebm.trainers.runtime import resolve_device
@@ -23,8 +24,10 @@ def evaluate_checkpoint(cfg: DictConfig) -> dict:
     """Loads ``cfg.checkpoint`` (any agent), evaluates its policy ``cfg.policy`` (default: the agent's
     first method) with ``cfg.agent_overrides`` applied to its config (dotlist, e.g.
     ``planner.steps=3``), on the task's evaluation tasks, on the custom ``init_ij`` -> ``goal_ij``
-    cell pair, or (``pairs=validation``) on the maze's validation pairs (where settings are chosen),
-    and writes ``eval_<policy>[_validation].json`` next to the checkpoint (or to ``cfg.output``), with
+    cell pair, or (``pairs=validation``) on the maze's validation pairs (where settings are chosen), with
+    ``cfg.goal_pose`` (antmaze) what the policy sees of the goal's body
+    (:func:`~torchrl_ebm.evaluation.goal_pose.with_goal_pose`),
+    and writes ``eval_<policy>[_validation][_goal-<pose>].json`` next to the checkpoint (or to ``cfg.output``), with
     ``cfg.record_paths`` (default 10) also the first episodes of each task drawn over the maze, the same
     path with ``.png`` (:func:`~torchrl_ebm.viz.plot_rollouts`)."""
     device = resolve_device(cfg.device)
@@ -34,7 +37,8 @@ def evaluate_checkpoint(cfg: DictConfig) -> dict:
     torch.manual_seed(cfg.seed)
     data = OfflineData(task, cfg.data.data_dir, cfg.data.cache_dir)
     policy_name = cfg.policy or agent.available_methods()[0]
-    policy = agent.policy(policy_name, data)
+    goal_pose = cfg.get("goal_pose")
+    policy = with_goal_pose(agent.policy(policy_name, data), goal_pose, task, data)
     cells = {} if cfg.init_ij is None and cfg.goal_ij is None else {
         "init_ij": None if cfg.init_ij is None else list(cfg.init_ij),
         "goal_ij": None if cfg.goal_ij is None else list(cfg.goal_ij)}
@@ -52,6 +56,8 @@ def evaluate_checkpoint(cfg: DictConfig) -> dict:
     out = {"task": task.name, "agent": agent.name, "policy": policy_name, "checkpoint": str(cfg.checkpoint),
            "checkpoint_step": agent.step, **cells, **result, "config": OmegaConf.to_container(cfg, resolve=True)}
     suffix = "_validation" if pairs == "validation" else ""
+    if goal_pose not in (None, "env"):
+        suffix += f"_goal-{goal_pose}"
     if cfg.agent_overrides:  # one file per setting tried (the validation pairs are where settings are compared)
         suffix += "_" + hashlib.sha256(" ".join(map(str, cfg.agent_overrides)).encode()).hexdigest()[:8]
     path = Path(cfg.output) if cfg.output else Path(cfg.checkpoint).with_name(f"eval_{policy_name}{suffix}.json")
