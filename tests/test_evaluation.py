@@ -249,3 +249,45 @@ def test_goal_pose_replaces_only_the_goals_body_the_policy_sees():
         with_goal_pose(plain, "dataset", "antmaze-medium-navigate")
     with pytest.raises(OGBenchInputError, match="3 pose entries for a 4-D goal"):
         GoalPose(torch.zeros(3))(TensorDict({"goal": torch.zeros(1, 4)}, [1]))
+
+
+def test_latent_shortcuts_find_the_pairs_an_xy_encoder_puts_across_walls():
+    from torchrl_ebm import OGBenchInputError
+    from torchrl_ebm.evaluation import latent_shortcuts
+
+    def xy_encoder(scale):
+        enc = HilbertEncoder(2, latent_dim=2, num_cells=(), ensemble_size=1)
+        with torch.no_grad():
+            enc.ensemble.params[0]["0", "weight"].copy_(scale * torch.eye(2))
+            enc.ensemble.params[0]["0", "bias"].zero_()
+        return enc
+
+    layout = maze_layout("medium")
+    centres = torch.tensor([layout.ij_to_xy(c) for c in layout.free_cells], dtype=torch.float32)
+    obs = torch.cat([centres, centres + 0.7])  # each cell's centre is its nearest observation
+    res = latent_shortcuts(xy_encoder(1.0), obs, "pointmaze-medium-navigate", top=5)
+    # by hand: Euclidean over BFS distance of the cell centres, relative to its median over all pairs
+    cells = layout.free_cells
+    ratio = {}
+    for a in range(len(cells)):
+        for b in range(a + 1, len(cells)):
+            hops = layout.cell_distance(cells[a], cells[b])
+            ratio[(cells[a], cells[b])] = float((centres[a] - centres[b]).norm()) / hops
+    median = float(np.median(list(ratio.values())))
+    assert res["num_cells"] == len(cells) and res["median_latent_per_cell"] == pytest.approx(median)
+    expected = sorted(ratio.items(), key=lambda kv: kv[1])[:5]
+    assert [tuple(map(tuple, p["cells"])) for p in res["pairs"]] == [k for k, _ in expected]
+    for p, (_, r) in zip(res["pairs"], expected):
+        assert p["relative"] == pytest.approx(r / median)
+        assert p["latent_distance"] == pytest.approx(r * p["maze_distance"], rel=1e-6)
+    # the top pair is a wall shortcut: straight-line distance far below the maze's
+    top = res["pairs"][0]
+    assert top["relative"] < 0.5 and top["maze_distance"] >= 4
+    assert len(res["cells"]) == 5 and res["cells"][0]["median_relative"] <= res["cells"][-1]["median_relative"]
+    # a latent scale changes the median, not the ranking or the relative values
+    scaled = latent_shortcuts(xy_encoder(3.0), obs, "pointmaze-medium-navigate", top=5)
+    assert scaled["median_latent_per_cell"] == pytest.approx(3 * median)
+    assert [p["cells"] for p in scaled["pairs"]] == [p["cells"] for p in res["pairs"]]
+    assert [p["relative"] for p in scaled["pairs"]] == pytest.approx([p["relative"] for p in res["pairs"]])
+    with pytest.raises(OGBenchInputError, match="at least 2 free cells"):
+        latent_shortcuts(xy_encoder(1.0), centres[:1], "pointmaze-medium-navigate")

@@ -16,7 +16,7 @@ from tensordict import TensorDictBase
 from torchrl_ebm.agents.base import Agent, OfflineData
 from torchrl_ebm.agents.registry import register_agent
 from torchrl_ebm.devices import module_device
-from torchrl_ebm.evaluation import latent_maze_distance_correlation
+from torchrl_ebm.evaluation import latent_maze_distance_correlation, latent_shortcuts
 from torchrl_ebm.modules import HilbertEncoder, make_skill_actor, make_skill_critic, make_skill_value
 from torchrl_ebm.objectives import ForeachSoftUpdate, HilbertRepresentationLoss, sample_unit_skills, SkillPolicyLoss
 from torchrl_ebm.planning import make_hilp_policy, MidpointPlanner
@@ -144,7 +144,8 @@ class HILPAgent(Agent):
         dataset = data.dataset
         n = min(int(self.config.eval.correlation_states), len(dataset))
         obs = dataset[torch.randperm(len(dataset))[:n]]["observation"]
-        return {"latent_maze_correlation": latent_maze_distance_correlation(self.encoder, obs, self.task)}
+        return {"latent_maze_correlation": latent_maze_distance_correlation(self.encoder, obs, self.task),
+                "latent_shortcuts": latent_shortcuts(self.encoder, obs, self.task)}
 
     def figures(self, observations, start, goal, layout, settings) -> dict:
         from torchrl_ebm.viz import plot_latent_distance_map

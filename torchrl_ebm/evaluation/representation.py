@@ -6,11 +6,11 @@ import torch
 from scipy.stats import spearmanr
 
 from torchrl_ebm.devices import module_device
-
+from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.modules.hilbert import HilbertEncoder
 from torchrl_ebm.tasks import OGBenchTask, get_task
 
-__all__ = ["latent_maze_distance_correlation", "task_start_xys"]
+__all__ = ["latent_maze_distance_correlation", "latent_shortcuts", "task_start_xys"]
 
 
 def task_start_xys(task: OGBenchTask | str) -> list[tuple[float, float]]:
@@ -59,3 +59,70 @@ def latent_maze_distance_correlation(
         valid = maze_dist >= 0
         per_ref.append(float(spearmanr(latent_dist[valid], maze_dist[valid]).statistic))
     return {"spearman": float(np.mean(per_ref)), "per_reference": per_ref, "num_states": int(observations.shape[0])}
+
+
+@torch.no_grad()
+def latent_shortcuts(
+    encoder: HilbertEncoder,
+    observations: torch.Tensor,
+    task: OGBenchTask | str,
+    *,
+    top: int = 10,
+) -> dict:
+    """The maze cell pairs whose latent distance is shortest for their maze distance: where the encoder's geometry
+    cuts through a wall.
+
+    A Hilbert encoder's latent distance estimates the temporal distance, so ``||phi(a) - phi(b)||`` per BFS hop
+    should be about the same for every pair of cells. A pair far below the median pulls a latent planner (the
+    minimax midpoint of HILP-Plan, the energy model's target) across the wall between the two cells. Each free
+    cell is represented by the dataset observation nearest its centre (cells without one are left out); member 0
+    of the encoder is used, as by the policies.
+
+    Args:
+        encoder: the Hilbert encoder.
+        observations: ``[N, ob]`` dataset observations (xy in the first two dims).
+        task: gives the maze.
+
+    Keyword Args:
+        top: how many pairs and cells to list.
+
+    Returns:
+        ``{"median_latent_per_cell": m, "pairs": [...], "cells": [...], "num_cells": C}``: ``pairs`` the ``top``
+        pairs with the smallest ``relative = latent / (maze_distance * m)``, each with its ``cells`` ([i, j] twice),
+        ``maze_distance`` (BFS hops), ``latent_distance`` and ``relative``; ``cells`` the ``top`` cells with the
+        smallest median ``relative`` over their pairs (``cell``, ``median_relative``, ``min_relative``).
+    """
+    task = get_task(task)
+    layout = task.layout()
+    xy = observations[:, :2].cpu().numpy().astype(np.float64)
+    owner = layout.xy_to_ij_array(xy)
+    cells, rows = [], []
+    for cell in layout.free_cells:
+        mine = np.flatnonzero((owner[:, 0] == cell[0]) & (owner[:, 1] == cell[1]))
+        if len(mine):
+            centre = np.asarray(layout.ij_to_xy(cell))
+            cells.append(cell)
+            rows.append(int(mine[np.argmin(((xy[mine] - centre) ** 2).sum(-1))]))
+    if len(cells) < 2:
+        raise OGBenchInputError(f"latent_shortcuts needs observations in at least 2 free cells of {task.name}'s maze, "
+                                f"got {len(cells)}")
+    z = encoder.encode(observations[rows].to(module_device(encoder))).double()
+    latent = torch.cdist(z, z).cpu().numpy()
+    maze = np.array([[layout.cell_distance(a, b) for b in cells] for a in cells], dtype=np.float64)
+    a_idx, b_idx = np.triu_indices(len(cells), k=1)
+    keep = maze[a_idx, b_idx] > 0
+    a_idx, b_idx = a_idx[keep], b_idx[keep]
+    per_hop = latent[a_idx, b_idx] / maze[a_idx, b_idx]
+    median = float(np.median(per_hop))
+    relative = per_hop / median if median > 0 else np.full_like(per_hop, np.nan)
+    order = np.argsort(relative, kind="stable")[: int(top)]
+    pairs = [{"cells": [list(cells[a_idx[k]]), list(cells[b_idx[k]])], "maze_distance": int(maze[a_idx[k], b_idx[k]]),
+              "latent_distance": float(latent[a_idx[k], b_idx[k]]), "relative": float(relative[k])} for k in order]
+    per_cell = []
+    for c in range(len(cells)):
+        mine = relative[(a_idx == c) | (b_idx == c)]
+        per_cell.append((float(np.median(mine)), float(mine.min()), c))
+    per_cell.sort()
+    return {"median_latent_per_cell": median, "pairs": pairs, "num_cells": len(cells),
+            "cells": [{"cell": list(cells[c]), "median_relative": med, "min_relative": low}
+                      for med, low, c in per_cell[: int(top)]]}
