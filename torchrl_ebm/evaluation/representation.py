@@ -108,7 +108,8 @@ def latent_shortcuts(
                                 f"got {len(cells)}")
     z = encoder.encode(observations[rows].to(module_device(encoder))).double()
     latent = torch.cdist(z, z).cpu().numpy()
-    maze = np.array([[layout.cell_distance(a, b) for b in cells] for a in cells], dtype=np.float64)
+    ij = np.asarray(cells)
+    maze = layout.distance_table[ij[:, None, 0], ij[:, None, 1], ij[None, :, 0], ij[None, :, 1]].astype(np.float64)
     a_idx, b_idx = np.triu_indices(len(cells), k=1)
     keep = maze[a_idx, b_idx] > 0
     a_idx, b_idx = a_idx[keep], b_idx[keep]
