@@ -22,7 +22,8 @@ from hydra import compose, initialize_config_dir
 from torch.profiler import ProfilerActivity, profile
 
 import torchrl_ebm.agents  # noqa: F401  (the built-in agents' defaults)
-from torchrl_ebm.trainers.benchmark import FlopCounter, _agent, synthetic_batch
+from torchrl_ebm.agents import get_agent
+from torchrl_ebm.trainers.benchmark import FlopCounter, synthetic_batch
 from torchrl_ebm.trainers.offline import update_step
 
 _CONFIG = Path(__file__).resolve().parents[1] / "config"
@@ -32,7 +33,9 @@ _MATMUL = {"aten::mm", "aten::bmm", "aten::addmm", "aten::baddbmm"}
 def profile_update(name: str, steps: int = 30) -> dict:
     with initialize_config_dir(config_dir=str(_CONFIG), version_base="1.3"):
         run_cfg = compose("train", overrides=[f"agent={name}", "task=pointmaze-medium-navigate", "size=cpu"])
-    agent = _agent(run_cfg)
+    torch.manual_seed(0)
+    cls = get_agent(run_cfg.agent.name)
+    agent = cls.for_benchmark(cls.make_config(run_cfg.agent), run_cfg.task, run_cfg.size)  # the benchmark's agent
     update = update_step(agent, agent.make_optimizer())
     batch = synthetic_batch(run_cfg.task, run_cfg.train.batch_size)
     for _ in range(15):
