@@ -16,7 +16,7 @@ from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.tasks import get_task
 from torchrl_ebm.viz.figures import plt, save_figure
 
-__all__ = ["build_table", "collect", "summarise", "representation", "validation_lines"]
+__all__ = ["build_table", "collect", "summarise", "representation", "shortcuts", "validation_lines"]
 
 
 def _runs(paths: list[str], size: str | None = None):
@@ -64,10 +64,29 @@ def representation(paths: list[str], size: str | None = None) -> dict[str, dict[
     return dict(out)
 
 
-def representation_lines(rho: dict[str, dict[int, float]], cells: dict, names: dict[str, str]) -> list[str]:
-    """The markdown table of :func:`representation` beside HILP's and the energy planner's success."""
+def shortcuts(paths: list[str], size: str | None = None) -> dict[str, dict[int, float]]:
+    """``{task: {seed: relative}}``: each HILP encoder's most wall-crossing cell pair, as
+    :func:`~torchrl_ebm.evaluation.latent_shortcuts` measured it at the end of HILP's training (the pair's latent
+    distance per maze hop over the median of all pairs: 1 where the geometry is even, near 0 where the latent
+    space cuts through a wall), from HILP runs' results.json and pipeline summaries; runs older than that
+    measurement have none. Last file wins per task and seed, as in :func:`representation`."""
+    out: dict[str, dict[int, float]] = defaultdict(dict)
+    for path, res in _runs(paths, size):
+        found = res.get("latent_shortcuts")
+        if found is None and res.get("agent") == "hilp":
+            found = (res.get("final") or {}).get("latent_shortcuts")
+        if found and found.get("pairs") and "seed" in res:
+            out[get_task(res["task"]).name][int(res["seed"])] = float(found["pairs"][0]["relative"])
+    return dict(out)
+
+
+def representation_lines(rho: dict[str, dict[int, float]], cells: dict, names: dict[str, str],
+                         shortcut: dict[str, dict[int, float]] | None = None) -> list[str]:
+    """The markdown table of :func:`representation` beside HILP's and the energy planner's success, and
+    (last column) :func:`shortcuts`'s most wall-crossing pair."""
     if not rho:
         return []
+    shortcut = shortcut or {}
     shown = [m for m in ("hilp", "hilp_plan", "ebm") if m in names]
 
     def fmt(c):
@@ -75,16 +94,22 @@ def representation_lines(rho: dict[str, dict[int, float]], cells: dict, names: d
 
     lines = ["## Latent geometry: HILP's latent distances against maze distances", "",
              "| dataset | Spearman (latent vs shortest-path distance) | " +
-             " | ".join(f"{names[m]} success" for m in shown) + " |", "|---" * (2 + len(shown)) + "|"]
+             " | ".join(f"{names[m]} success" for m in shown) + " | most wall-crossing pair (x median) |",
+             "|---" * (3 + len(shown)) + "|"]
     ogbench = sorted((t for t in rho if get_task(t).source == "ogbench"), key=_task_order)
     for t in ogbench + sorted((t for t in rho if t not in ogbench), key=_task_order):  # others below, marked
         v = np.array(list(rho[t].values()))
         label = t if t in ogbench else f"{t} ({get_task(t).source}, not OGBench)"
+        w = np.array(list(shortcut.get(t, {}).values()))
+        worst = f"{w.mean():.2f} ± {w.std():.2f} ({len(w)})" if len(w) else "–"
         lines.append(f"| {label} | {v.mean():.3f} ± {v.std():.3f} ({len(v)}) | " +
-                     " | ".join(fmt(cells.get((t, m))) for m in shown) + " |")
+                     " | ".join(fmt(cells.get((t, m))) for m in shown) + f" | {worst} |")
     lines += ["", "Spearman rank correlation between the latent distance of the HILP encoder and the BFS "
               "distance in the maze between dataset states (1: the latent space orders state pairs exactly as "
-              "the maze does), mean ± std over the encoders' seeds (number of seeds)."]
+              "the maze does), mean ± std over the encoders' seeds (number of seeds). The last column: the cell "
+              "pair with the shortest latent distance per maze hop, over the median of all pairs "
+              "(`latent_shortcuts`; 1: no pair is closer in latent space than its maze distance says, near 0: the "
+              "latent space cuts through a wall there; measured since 2026-12-22, '–' for older runs)."]
     return lines
 
 
@@ -239,7 +264,8 @@ def summarise(table: dict, names: dict[str, str]) -> tuple[list[str], list[str],
 
 
 def write_table(out: Path, tasks, methods, cells, published: dict, names: dict[str, str],
-                budget: dict[str, list[str]] | None = None, rho: dict | None = None) -> None:
+                budget: dict[str, list[str]] | None = None, rho: dict | None = None,
+                shortcut: dict | None = None) -> None:
     pub_methods = sorted({m for t in tasks for m in published.get(t, {})})
     header = ["dataset"] + [f"{names[m]} (ours)" for m in methods] + [f"{m} (published)" for m in pub_methods]
     # tasks outside OGBench (gymnasium-robotics mazes) get rows below the average, which is OGBench's alone
@@ -271,7 +297,7 @@ def write_table(out: Path, tasks, methods, cells, published: dict, names: dict[s
         md += ["", "Budgets of the measured columns:", ""]
         md += [f"- {names[m]}: " + "; ".join(budget[m]) for m in methods if m in budget]
     if rho:
-        md += ["", *representation_lines(rho, cells, names)]
+        md += ["", *representation_lines(rho, cells, names, shortcut)]
     atomic_write_text(out / "table.md", "\n".join(md))
     with open(out / "table.csv", "w", newline="") as f:
         csv.writer(f).writerows([header] + rows)
@@ -352,7 +378,8 @@ def build_table(run_globs: list[str], out: str | Path, size: str | None = None, 
     tasks, methods, cells = summarise(collect(paths, size, names=names), names)
     rho = representation(paths, size)
     ogbench_rho = {t: v for t, v in rho.items() if get_task(t).source == "ogbench"}
-    write_table(out, tasks, methods, cells, published or {}, names, budgets(paths, size, names=names), rho)
+    write_table(out, tasks, methods, cells, published or {}, names, budgets(paths, size, names=names), rho,
+                shortcuts(paths, size))
     write_costs(out, costs(paths, size))
     ogbench_tasks = [t for t in tasks if get_task(t).source == "ogbench"]  # the plots are OGBench's figures
     plotted = [m for m in methods if any((t, m) in cells for t in ogbench_tasks)]
