@@ -15,6 +15,7 @@ from torchrl.record.loggers import get_logger
 from tqdm.auto import tqdm
 
 from torchrl_ebm.agents import Agent, file_digest, get_agent, merge_config, OfflineData, read_agent_file, save_agent
+from torchrl_ebm.allocator import keep_freed_memory
 from torchrl_ebm.checkpoint import atomic_write_text
 from torchrl_ebm.cpu import mkl_intel_path
 from torchrl_ebm.errors import OGBenchInputError
@@ -367,7 +368,8 @@ class OfflineTrainer:
             "size": self.cfg.get("size", {}).get("name"), "steps": step, "batch_size": int(self.cfg.train.batch_size),
             **agent.extra_results(), **extra, "requires": self.required, "checkpoint": str(model_file(run_dir, agent.name)),
             "task_settings": self.task_settings, "threads": torch.get_num_threads(),
-            "mkl_intel_path": mkl_intel_path()["active"], "final": final,
+            "mkl_intel_path": mkl_intel_path()["active"], "keep_freed_memory": keep_freed_memory()["active"],
+            "final": final,
             "config": self._recorded_config(seed),  # the agent as trained
             "code": code_version(),
         }
