@@ -266,20 +266,31 @@ def test_latent_shortcuts_find_the_pairs_an_xy_encoder_puts_across_walls():
     centres = torch.tensor([layout.ij_to_xy(c) for c in layout.free_cells], dtype=torch.float32)
     obs = torch.cat([centres, centres + 0.7])  # each cell's centre is its nearest observation
     res = latent_shortcuts(xy_encoder(1.0), obs, "pointmaze-medium-navigate", top=5)
-    # by hand: Euclidean over BFS distance of the cell centres, relative to its median over all pairs
+    # by hand: the Euclidean distance of two cell centres over the median of the pairs at the same BFS distance
+    # (pooled over d +- 1, 2, ... until there are 5)
     cells = layout.free_cells
-    ratio = {}
+    dist, hops = {}, {}
     for a in range(len(cells)):
         for b in range(a + 1, len(cells)):
-            hops = layout.cell_distance(cells[a], cells[b])
-            ratio[(cells[a], cells[b])] = float((centres[a] - centres[b]).norm()) / hops
-    median = float(np.median(list(ratio.values())))
+            hops[(cells[a], cells[b])] = layout.cell_distance(cells[a], cells[b])
+            dist[(cells[a], cells[b])] = float((centres[a] - centres[b]).norm())
+
+    def reference(d):
+        w = 0
+        while sum(abs(h - d) <= w for h in hops.values()) < 5:
+            w += 1
+        return float(np.median([dist[k] for k, h in hops.items() if abs(h - d) <= w]))
+
+    refs = {d: reference(d) for d in set(hops.values())}
+    ratio = {k: dist[k] / refs[hops[k]] for k in dist}
+    median = float(np.median([dist[k] / hops[k] for k in dist]))  # the latent scale per hop, reported
+    assert res["reference"] == "same_maze_distance"
     assert res["num_cells"] == len(cells) and res["median_latent_per_cell"] == pytest.approx(median)
     expected = sorted(ratio.items(), key=lambda kv: kv[1])[:5]
     assert [tuple(map(tuple, p["cells"])) for p in res["pairs"]] == [k for k, _ in expected]
-    for p, (_, r) in zip(res["pairs"], expected):
-        assert p["relative"] == pytest.approx(r / median)
-        assert p["latent_distance"] == pytest.approx(r * p["maze_distance"], rel=1e-6)
+    for p, (k, r) in zip(res["pairs"], expected):
+        assert p["relative"] == pytest.approx(r)
+        assert p["latent_distance"] == pytest.approx(dist[k], rel=1e-6) and p["maze_distance"] == hops[k]
     # the top pair is a wall shortcut: straight-line distance far below the maze's
     top = res["pairs"][0]
     assert top["relative"] < 0.5 and top["maze_distance"] >= 4

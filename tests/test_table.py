@@ -170,14 +170,17 @@ def test_latent_geometry_per_task_from_hilp_runs_and_pipeline_summaries(tmp_path
     # a train.py HILP run, a pipeline summary (its HILP stage's Spearman), and a run with no encoder
     write("a", {"task": "pointmaze-giant-stitch", "seed": 0, "agent": "hilp",
                 "final": {"hilp": {"overall": 0.1}, "latent_maze_correlation": {"spearman": 0.5},
-                          "latent_shortcuts": {"pairs": [{"cells": [[1, 1], [3, 1]], "relative": 0.8}]}}})
+                          "latent_shortcuts": {"reference": "same_maze_distance",
+                                               "pairs": [{"cells": [[1, 1], [3, 1]], "relative": 0.8}]}}})
     write("b", {"task": "pointmaze-giant-stitch", "seed": 1, "latent_maze_spearman": 0.7,
-                "latent_shortcuts": {"pairs": [{"cells": [[1, 1], [1, 3]], "relative": 0.4},
+                "latent_shortcuts": {"reference": "same_maze_distance",
+                                     "pairs": [{"cells": [[1, 1], [1, 3]], "relative": 0.4},
                                                {"cells": [[1, 1], [2, 3]], "relative": 0.6}]},
                 "evaluation": {"hilp": {"overall": 0.3}, "ebm": {"overall": 0.6}}})
     write("c", {"task": "pointmaze-medium-navigate", "seed": 0, "agent": "gcbc", "final": {"gcbc": {"overall": 0.2},
                 "latent_maze_correlation": {"spearman": 0.1}}})  # not a HILP encoder's: left out
     write("d", {"task": "PointMaze_Medium-v3", "seed": 0, "latent_maze_spearman": 0.9,
+                "latent_shortcuts": {"pairs": [{"cells": [[1, 1], [1, 3]], "relative": 0.1}]},  # per hop: left out
                 "evaluation": {"hilp": {"overall": 0.5}}})  # outside OGBench: marked in the table, not plotted
     paths = sorted(glob.glob(str(tmp_path / "**" / "results.json"), recursive=True))
     want = {"pointmaze-giant-stitch": {0: 0.5, 1: 0.7}, "PointMaze_Medium-v3": {0: 0.9}}

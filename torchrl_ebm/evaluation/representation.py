@@ -68,15 +68,20 @@ def latent_shortcuts(
     task: OGBenchTask | str,
     *,
     top: int = 10,
+    min_pairs: int = 5,
 ) -> dict:
     """The maze cell pairs whose latent distance is shortest for their maze distance: where the encoder's geometry
     cuts through a wall.
 
-    A Hilbert encoder's latent distance estimates the temporal distance, so ``||phi(a) - phi(b)||`` per BFS hop
-    should be about the same for every pair of cells. A pair far below the median pulls a latent planner (the
-    minimax midpoint of HILP-Plan, the energy model's target) across the wall between the two cells. Each free
-    cell is represented by the dataset observation nearest its centre (cells without one are left out); member 0
-    of the encoder is used, as by the policies.
+    A Hilbert encoder's latent distance estimates the temporal distance, so cell pairs at the same BFS distance
+    should lie about equally far apart in latent space. Each pair's latent distance is compared with the median
+    over the pairs at its maze distance (pooled over neighbouring distances until at least ``min_pairs`` pairs):
+    not with one median per hop over all pairs, because a discounted value saturates (``(1 - gamma^t) / (1 -
+    gamma)``), so far pairs are closer per hop on every maze and would crowd out the real shortcuts on the large
+    ones. A pair far below its distance's median pulls a latent planner (the minimax midpoint of HILP-Plan, the
+    energy model's target) across the wall between the two cells. Each free cell is represented by the dataset
+    observation nearest its centre (cells without one are left out); member 0 of the encoder is used, as by the
+    policies.
 
     Args:
         encoder: the Hilbert encoder.
@@ -85,12 +90,15 @@ def latent_shortcuts(
 
     Keyword Args:
         top: how many pairs and cells to list.
+        min_pairs: the fewest pairs a maze distance's median is taken over.
 
     Returns:
-        ``{"median_latent_per_cell": m, "pairs": [...], "cells": [...], "num_cells": C}``: ``pairs`` the ``top``
-        pairs with the smallest ``relative = latent / (maze_distance * m)``, each with its ``cells`` ([i, j] twice),
-        ``maze_distance`` (BFS hops), ``latent_distance`` and ``relative``; ``cells`` the ``top`` cells with the
-        smallest median ``relative`` over their pairs (``cell``, ``median_relative``, ``min_relative``).
+        ``{"reference": "same_maze_distance", "median_latent_per_cell": m, "pairs": [...], "cells": [...],
+        "num_cells": C}``: ``pairs`` the ``top`` pairs with the smallest ``relative = latent / median latent at that
+        maze distance``, each with its ``cells`` ([i, j] twice), ``maze_distance`` (BFS hops), ``latent_distance``
+        and ``relative``; ``cells`` the ``top`` cells with the smallest median ``relative`` over their pairs
+        (``cell``, ``median_relative``, ``min_relative``); ``m`` the median latent distance per hop over all pairs
+        (the latent scale, for reports).
     """
     task = get_task(task)
     layout = task.layout()
@@ -113,9 +121,16 @@ def latent_shortcuts(
     a_idx, b_idx = np.triu_indices(len(cells), k=1)
     keep = maze[a_idx, b_idx] > 0
     a_idx, b_idx = a_idx[keep], b_idx[keep]
-    per_hop = latent[a_idx, b_idx] / maze[a_idx, b_idx]
-    median = float(np.median(per_hop))
-    relative = per_hop / median if median > 0 else np.full_like(per_hop, np.nan)
+    lat, hops = latent[a_idx, b_idx], maze[a_idx, b_idx]
+    median = float(np.median(lat / hops))
+    reference = np.empty_like(lat)
+    for d in np.unique(hops):  # the median latent distance of the pairs at maze distance d (pooled: d +- w)
+        w = 0
+        while (pool := np.abs(hops - d) <= w).sum() < min(int(min_pairs), len(hops)):
+            w += 1
+        reference[hops == d] = np.median(lat[pool])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        relative = np.where(reference > 0, lat / reference, np.nan)
     order = np.argsort(relative, kind="stable")[: int(top)]
     pairs = [{"cells": [list(cells[a_idx[k]]), list(cells[b_idx[k]])], "maze_distance": int(maze[a_idx[k], b_idx[k]]),
               "latent_distance": float(latent[a_idx[k], b_idx[k]]), "relative": float(relative[k])} for k in order]
@@ -124,6 +139,6 @@ def latent_shortcuts(
         mine = relative[(a_idx == c) | (b_idx == c)]
         per_cell.append((float(np.median(mine)), float(mine.min()), c))
     per_cell.sort()
-    return {"median_latent_per_cell": median, "pairs": pairs, "num_cells": len(cells),
+    return {"reference": "same_maze_distance", "median_latent_per_cell": median, "pairs": pairs, "num_cells": len(cells),
             "cells": [{"cell": list(cells[c]), "median_relative": med, "min_relative": low}
                       for med, low, c in per_cell[: int(top)]]}

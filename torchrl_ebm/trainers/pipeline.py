@@ -196,10 +196,12 @@ def write_report(run_dir: Path, results: dict) -> None:
         lines[-1] += f" Latent/maze-distance Spearman: {results['latent_maze_spearman']:.3f}."
     shortcut = (results.get("latent_shortcuts") or {}).get("pairs")
     if shortcut:  # where the encoder cuts through a wall (a latent planner follows it there)
-        p = shortcut[0]
+        p, same_distance = shortcut[0], results["latent_shortcuts"].get("reference") == "same_maze_distance"
         lines[-1] += (f" The encoder's shortest pair for its maze distance: cells {tuple(p['cells'][0])} and "
                       f"{tuple(p['cells'][1])}, {p['maze_distance']} cells apart, at {p['relative']:.2f} of the median "
-                      f"latent distance per cell ({results['latent_shortcuts']['median_latent_per_cell']:.1f}).")
+                      + ("latent distance of the pairs as far apart in the maze" if same_distance else
+                         f"latent distance per cell ({results['latent_shortcuts']['median_latent_per_cell']:.1f})")
+                      + ".")
     turned = [m for m in methods if "turned_over" in ev[m]]
     if turned:  # the ant: how many episodes ended with it on its back (it cannot right itself)
         lines += ["", "Episodes in which the ant turned over (%):", "",

@@ -67,15 +67,17 @@ def representation(paths: list[str], size: str | None = None) -> dict[str, dict[
 def shortcuts(paths: list[str], size: str | None = None) -> dict[str, dict[int, float]]:
     """``{task: {seed: relative}}``: each HILP encoder's most wall-crossing cell pair, as
     :func:`~torchrl_ebm.evaluation.latent_shortcuts` measured it at the end of HILP's training (the pair's latent
-    distance per maze hop over the median of all pairs: 1 where the geometry is even, near 0 where the latent
-    space cuts through a wall), from HILP runs' results.json and pipeline summaries; runs older than that
-    measurement have none. Last file wins per task and seed, as in :func:`representation`."""
+    distance over the median of the pairs at its maze distance: 1 where the geometry is even, near 0 where the
+    latent space cuts through a wall), from HILP runs' results.json and pipeline summaries; runs older than that
+    measurement (or measured per hop over all pairs, before 2026-12-22's second session) have none. Last file wins per task and seed, as in :func:`representation`."""
     out: dict[str, dict[int, float]] = defaultdict(dict)
     for path, res in _runs(paths, size):
         found = res.get("latent_shortcuts")
         if found is None and res.get("agent") == "hilp":
             found = (res.get("final") or {}).get("latent_shortcuts")
-        if found and found.get("pairs") and "seed" in res:
+        # only the measurement against pairs at the same maze distance (the first, per hop over all pairs, let
+        # the discount's saturation put far pairs first on large mazes)
+        if found and found.get("pairs") and found.get("reference") == "same_maze_distance" and "seed" in res:
             out[get_task(res["task"]).name][int(res["seed"])] = float(found["pairs"][0]["relative"])
     return dict(out)
 
@@ -107,9 +109,9 @@ def representation_lines(rho: dict[str, dict[int, float]], cells: dict, names: d
     lines += ["", "Spearman rank correlation between the latent distance of the HILP encoder and the BFS "
               "distance in the maze between dataset states (1: the latent space orders state pairs exactly as "
               "the maze does), mean ± std over the encoders' seeds (number of seeds). The last column: the cell "
-              "pair with the shortest latent distance per maze hop, over the median of all pairs "
-              "(`latent_shortcuts`; 1: no pair is closer in latent space than its maze distance says, near 0: the "
-              "latent space cuts through a wall there; measured since 2026-12-22, '–' for older runs)."]
+              "pair with the shortest latent distance for its maze distance, over the median of the pairs as far apart "
+              "in the maze (`latent_shortcuts`; 1: no pair is closer in latent space than its maze distance says, "
+              "near 0: the latent space cuts through a wall there; '–' for runs before that measurement)."]
     return lines
 
 
