@@ -45,3 +45,68 @@ def test_written_files_get_the_permissions_of_a_plain_open(tmp_path):
         assert (tmp_path / "a.json").stat().st_mode & 0o777 == 0o640
     finally:
         os.umask(old)
+
+
+_KILLED_WRITER = """
+import sys, time
+from pathlib import Path
+from torchrl_ebm.checkpoint import atomic_write
+
+def slow_write(tmp):
+    tmp.write_text("half")
+    Path(sys.argv[2]).write_text("writing")  # tells the test the temporary exists
+    time.sleep(60)
+
+atomic_write(Path(sys.argv[1]), slow_write)
+"""
+
+
+def test_a_sigterm_during_a_write_keeps_the_old_file_and_removes_its_temporary(tmp_path):
+    """``kill`` (SIGTERM) of a process mid-write: its temporary file is removed and it exits with status 143."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "x.json").write_text("old")
+    ready = tmp_path / "ready"
+    proc = subprocess.Popen([sys.executable, "-c", _KILLED_WRITER, str(out / "x.json"), str(ready)])
+    try:
+        deadline = time.monotonic() + 60
+        while not ready.exists():
+            assert proc.poll() is None and time.monotonic() < deadline, "the writer did not start"
+            time.sleep(0.05)
+        assert len(list(out.iterdir())) == 2  # x.json and the temporary
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 128 + signal.SIGTERM
+    finally:
+        proc.kill()
+    assert [p.name for p in out.iterdir()] == ["x.json"]
+    assert (out / "x.json").read_text() == "old"
+
+
+def test_terminate_cleanly_restores_the_default_and_leaves_other_handlers_alone():
+    import signal
+
+    from torchrl_ebm.checkpoint import terminate_cleanly
+
+    def mine(signum, frame):
+        pass
+
+    previous = signal.signal(signal.SIGTERM, signal.SIG_DFL)  # whatever the test runner installed comes back below
+    try:
+        with terminate_cleanly():
+            assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
+            with pytest.raises(SystemExit) as exc:
+                signal.getsignal(signal.SIGTERM)(signal.SIGTERM, None)
+            assert exc.value.code == 128 + signal.SIGTERM
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+        signal.signal(signal.SIGTERM, mine)
+        with terminate_cleanly():
+            assert signal.getsignal(signal.SIGTERM) is mine
+        assert signal.getsignal(signal.SIGTERM) is mine
+    finally:
+        signal.signal(signal.SIGTERM, previous)

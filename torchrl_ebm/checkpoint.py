@@ -1,17 +1,21 @@
 """Atomic checkpoints and RNG state, so a killed run resumes with the same numbers."""
 from __future__ import annotations
 
+import contextlib
 import os
 import random
 import shutil
+import signal
 import tempfile
+import threading
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-__all__ = ["save_checkpoint", "load_checkpoint", "rng_state", "set_rng_state", "atomic_write", "atomic_write_text", "atomic_copy"]
+__all__ = ["save_checkpoint", "load_checkpoint", "rng_state", "set_rng_state", "atomic_write", "atomic_write_text", "atomic_copy",
+           "terminate_cleanly"]
 
 
 def rng_state() -> dict:
@@ -36,23 +40,47 @@ def _umask() -> int:
     return mask
 
 
+@contextlib.contextmanager
+def terminate_cleanly():
+    """Within the block, SIGTERM raises ``SystemExit(128 + SIGTERM)`` instead of ending the process at once.
+
+    Python's default SIGTERM action ends the process without running ``finally`` clauses, so a ``kill`` (or a
+    scheduler's time limit) during a write left its temporary file behind. Inside this block the write's own
+    clean-up runs, then the process exits with the status a SIGTERM gives a shell (143). A handler someone else
+    installed is left alone, as is everything off the main thread (where ``signal.signal`` cannot be called)."""
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        yield
+        return
+
+    def _raise(signum, frame):
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, _raise)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def atomic_write(path: str | Path, write) -> None:
     """Calls ``write(tmp)`` on a unique temporary file beside ``path`` (``tempfile.mkstemp``: two writers of one
     folder never share it), then renames it onto ``path``; an interrupted or failed write leaves no file.
 
     ``mkstemp`` creates its file readable by its owner only; the result gets the permissions a plain ``open``
     would have given it (those of the file it replaces, else ``0o666`` less the umask), so datasets and
-    results stay readable by the group and others as before."""
+    results stay readable by the group and others as before. A SIGTERM during the write removes the temporary
+    file too (:func:`terminate_cleanly`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.chmod(tmp, path.stat().st_mode & 0o7777 if path.exists() else 0o666 & ~_umask())
-        os.replace(tmp, path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
+    with terminate_cleanly():
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        os.close(fd)
+        try:
+            write(Path(tmp))
+            os.chmod(tmp, path.stat().st_mode & 0o7777 if path.exists() else 0o666 & ~_umask())
+            os.replace(tmp, path)
+        finally:
+            Path(tmp).unlink(missing_ok=True)
 
 
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:

@@ -11,6 +11,7 @@ from torchrl.data.datasets.common import BaseDatasetExperienceReplay
 from torchrl.data.datasets.utils import _get_root_dir
 from torchrl.data.replay_buffers import ImmutableDatasetWriter, Sampler, TensorStorage, Writer
 
+from torchrl_ebm.checkpoint import terminate_cleanly
 from torchrl_ebm.data.generation.generate import dataset_paths, default_data_dir, generate_dataset
 from torchrl_ebm.data.ogbench_file import read_ogbench_file
 from torchrl_ebm.data.ted import ogbench_to_ted
@@ -144,12 +145,13 @@ class OGBenchExperienceReplay(BaseDatasetExperienceReplay):
         tmp = self.data_path.with_name(self.data_path.name + f".tmp-{os.getpid()}")
         if tmp.exists():
             shutil.rmtree(tmp)
-        try:
-            td.memmap(prefix=tmp)
-            (tmp / "ogbench_source.json").write_text(json.dumps(self._source_signature()))
-            if self.data_path.exists():
-                shutil.rmtree(self.data_path)
-            os.replace(tmp, self.data_path)
-        finally:
-            if tmp.exists():
-                shutil.rmtree(tmp)
+        with terminate_cleanly():  # a SIGTERM mid-write still removes the half-written cache
+            try:
+                td.memmap(prefix=tmp)
+                (tmp / "ogbench_source.json").write_text(json.dumps(self._source_signature()))
+                if self.data_path.exists():
+                    shutil.rmtree(self.data_path)
+                os.replace(tmp, self.data_path)
+            finally:
+                if tmp.exists():
+                    shutil.rmtree(tmp)
