@@ -302,3 +302,36 @@ def test_latent_shortcuts_find_the_pairs_an_xy_encoder_puts_across_walls():
     assert [p["relative"] for p in scaled["pairs"]] == pytest.approx([p["relative"] for p in res["pairs"]])
     with pytest.raises(OGBenchInputError, match="at least 2 free cells"):
         latent_shortcuts(xy_encoder(1.0), centres[:1], "pointmaze-medium-navigate")
+
+
+def test_latent_profile_gives_the_quartiles_of_the_cell_pairs_latent_distance_per_maze_distance():
+    from torchrl_ebm import OGBenchInputError
+    from torchrl_ebm.evaluation import latent_profile
+    from torchrl_ebm.viz import plot_latent_profile
+
+    enc = HilbertEncoder(2, latent_dim=2, num_cells=(), ensemble_size=1)  # phi(s) = 2 * xy
+    with torch.no_grad():
+        enc.ensemble.params[0]["0", "weight"].copy_(2 * torch.eye(2))
+        enc.ensemble.params[0]["0", "bias"].zero_()
+    layout = maze_layout("medium")
+    cells = layout.free_cells
+    centres = torch.tensor([layout.ij_to_xy(c) for c in cells], dtype=torch.float32)
+    obs = torch.cat([centres + 0.7, centres])  # each cell's centre is its nearest observation
+    prof = latent_profile(enc, obs, "pointmaze-medium-navigate")
+    by_hops = {}
+    for a in range(len(cells)):  # by hand: twice the centres' Euclidean distance, grouped by BFS distance
+        for b in range(a + 1, len(cells)):
+            by_hops.setdefault(layout.cell_distance(cells[a], cells[b]), []).append(
+                2 * float((centres[a] - centres[b]).norm()))
+    assert prof["maze_distance"] == sorted(by_hops)
+    assert prof["pairs"] == [len(by_hops[d]) for d in sorted(by_hops)]
+    assert sum(prof["pairs"]) == len(cells) * (len(cells) - 1) // 2
+    for key, q in (("q25", 0.25), ("median", 0.5), ("q75", 0.75)):
+        assert prof[key] == pytest.approx([float(np.quantile(by_hops[d], q)) for d in sorted(by_hops)], rel=1e-6)
+    # neighbouring cells are one cell size apart, so every 1-hop pair lies at exactly twice that
+    assert prof["q25"][0] == pytest.approx(prof["q75"][0]) == pytest.approx(2 * layout.maze_unit)
+    assert all(lo <= mid <= hi for lo, mid, hi in zip(prof["q25"], prof["median"], prof["q75"]))
+    fig = plot_latent_profile({"xy": prof}, discount=0.99)
+    assert len(fig.axes[0].lines) == 2  # the profile and the 1 / (1 - gamma) bound
+    with pytest.raises(OGBenchInputError, match="latent_profile needs observations in at least 2 free cells"):
+        latent_profile(enc, centres[:1], "pointmaze-medium-navigate")

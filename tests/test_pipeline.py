@@ -59,7 +59,7 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
     report = (run / "report.md").read_text()
     assert "| EBM planner |" in report and "| HILP |" in report and "| HILP-Plan |" in report
     assert "| EBM planner (paper: trajectory goals) |" in report
-    for name in ("energy_landscape", "latent_plan", "latent_distance", "hilp_curves", "ebm_curves",
+    for name in ("energy_landscape", "latent_plan", "latent_distance", "latent_profile", "hilp_curves", "ebm_curves",
                  "ebm_paper_energy_landscape", "ebm_paper_curves", "rollouts_hilp", "rollouts_hilp_plan", "rollouts_ebm",
                  "rollouts_ebm_paper"):
         png = run / "figures" / f"{name}.png"

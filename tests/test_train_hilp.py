@@ -37,12 +37,15 @@ def test_tiny_end_to_end(small_navigate, cfg, tmp_path):
         assert (run / f).exists(), f
     saved = json.loads((run / "results.json").read_text())
     assert saved["steps"] == 20 and saved["agent"] == "hilp"
-    assert set(saved["final"]) == {"hilp", "hilp_plan", "latent_maze_correlation", "latent_shortcuts"}
+    assert set(saved["final"]) == {"hilp", "hilp_plan", "latent_maze_correlation", "latent_shortcuts", "latent_profile"}
     assert 0.0 <= saved["final"]["hilp"]["overall"] <= 1.0
     assert -1.0 <= saved["final"]["latent_maze_correlation"]["spearman"] <= 1.0
     shortcuts = saved["final"]["latent_shortcuts"]  # the encoder's most wall-crossing cell pairs
     assert shortcuts["pairs"] and shortcuts["median_latent_per_cell"] > 0
     assert all(p["relative"] <= q["relative"] for p, q in zip(shortcuts["pairs"], shortcuts["pairs"][1:]))
+    profile = saved["final"]["latent_profile"]  # latent distance by maze distance
+    assert profile["maze_distance"] == sorted(profile["maze_distance"]) and profile["maze_distance"][0] >= 1
+    assert sum(profile["pairs"]) == shortcuts["num_cells"] * (shortcuts["num_cells"] - 1) // 2
     scalars = run / "logs" / "scalars"
     assert (scalars / "loss_hilbert.csv").exists() and (scalars / "val" / "loss_hilbert.csv").exists()
     assert "agent: {'name': 'hilp'" in (run / "logs" / "texts" / "hparams0.txt").read_text()  # config logged

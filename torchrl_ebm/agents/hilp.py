@@ -16,7 +16,7 @@ from tensordict import TensorDictBase
 from torchrl_ebm.agents.base import Agent, OfflineData
 from torchrl_ebm.agents.registry import register_agent
 from torchrl_ebm.devices import module_device
-from torchrl_ebm.evaluation import latent_maze_distance_correlation, latent_shortcuts
+from torchrl_ebm.evaluation import latent_maze_distance_correlation, latent_profile, latent_shortcuts
 from torchrl_ebm.modules import HilbertEncoder, make_skill_actor, make_skill_critic, make_skill_value
 from torchrl_ebm.objectives import ForeachSoftUpdate, HilbertRepresentationLoss, sample_unit_skills, SkillPolicyLoss
 from torchrl_ebm.planning import make_hilp_policy, MidpointPlanner
@@ -145,9 +145,13 @@ class HILPAgent(Agent):
         n = min(int(self.config.eval.correlation_states), len(dataset))
         obs = dataset[torch.randperm(len(dataset))[:n]]["observation"]
         return {"latent_maze_correlation": latent_maze_distance_correlation(self.encoder, obs, self.task),
-                "latent_shortcuts": latent_shortcuts(self.encoder, obs, self.task)}
+                "latent_shortcuts": latent_shortcuts(self.encoder, obs, self.task),
+                "latent_profile": latent_profile(self.encoder, obs, self.task)}
 
     def figures(self, observations, start, goal, layout, settings) -> dict:
-        from torchrl_ebm.viz import plot_latent_distance_map
+        from torchrl_ebm.viz import plot_latent_distance_map, plot_latent_profile
 
-        return {"latent_distance": plot_latent_distance_map(self.encoder, observations, start, layout)}
+        profile = plot_latent_profile({self.task.name: latent_profile(self.encoder, observations, self.task)},
+                                      discount=float(self.config.loss.discount))
+        return {"latent_distance": plot_latent_distance_map(self.encoder, observations, start, layout),
+                "latent_profile": profile}

@@ -10,7 +10,7 @@ from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.modules.hilbert import HilbertEncoder
 from torchrl_ebm.tasks import OGBenchTask, get_task
 
-__all__ = ["latent_maze_distance_correlation", "latent_shortcuts", "task_start_xys"]
+__all__ = ["latent_maze_distance_correlation", "latent_profile", "latent_shortcuts", "task_start_xys"]
 
 
 def task_start_xys(task: OGBenchTask | str) -> list[tuple[float, float]]:
@@ -62,6 +62,61 @@ def latent_maze_distance_correlation(
 
 
 @torch.no_grad()
+def _cell_pairs(encoder: HilbertEncoder, observations: torch.Tensor, task: OGBenchTask | str, caller: str):
+    """Each free cell's dataset observation nearest its centre (cells without one left out), and the ``[C, C]``
+    latent (member 0 of the encoder, as the policies use) and BFS maze distances between them."""
+    task = get_task(task)
+    layout = task.layout()
+    xy = observations[:, :2].cpu().numpy().astype(np.float64)
+    owner = layout.xy_to_ij_array(xy)
+    cells, rows = [], []
+    for cell in layout.free_cells:
+        mine = np.flatnonzero((owner[:, 0] == cell[0]) & (owner[:, 1] == cell[1]))
+        if len(mine):
+            centre = np.asarray(layout.ij_to_xy(cell))
+            cells.append(cell)
+            rows.append(int(mine[np.argmin(((xy[mine] - centre) ** 2).sum(-1))]))
+    if len(cells) < 2:
+        raise OGBenchInputError(f"{caller} needs observations in at least 2 free cells of {task.name}'s maze, "
+                                f"got {len(cells)}")
+    z = encoder.encode(observations[rows].to(module_device(encoder))).double()
+    latent = torch.cdist(z, z).cpu().numpy()
+    ij = np.asarray(cells)
+    maze = layout.distance_table[ij[:, None, 0], ij[:, None, 1], ij[None, :, 0], ij[None, :, 1]].astype(np.float64)
+    return cells, latent, maze
+
+
+@torch.no_grad()
+def latent_profile(encoder: HilbertEncoder, observations: torch.Tensor, task: OGBenchTask | str) -> dict:
+    """The latent distance between maze cells as a function of their maze distance: where the geometry flattens.
+
+    For a Hilbert value trained to its fixed point, the latent distance of two states ``t`` steps apart is the
+    discounted ``(1 - gamma^t) / (1 - gamma)``: it rises with the maze distance and bends towards ``1 / (1 -
+    gamma)``, but keeps rising, so the order of far cells survives. A profile that stops rising (the same median
+    at 20 and at 30 cells) means the encoder no longer tells far cells apart, and a latent planner aiming at a far
+    goal loses its direction. Cell pairs as in :func:`latent_shortcuts` (each free cell's dataset observation
+    nearest its centre).
+
+    Returns:
+        ``{"maze_distance": [d, ...], "median": [...], "q25": [...], "q75": [...], "pairs": [...]}``: per BFS
+        distance ``d`` (hops between cells) present among the pairs, the quartiles of their latent distances and
+        how many pairs there are.
+    """
+    _, latent, maze = _cell_pairs(encoder, observations, task, "latent_profile")
+    a_idx, b_idx = np.triu_indices(latent.shape[0], k=1)
+    lat, hops = latent[a_idx, b_idx], maze[a_idx, b_idx]
+    keep = hops > 0
+    lat, hops = lat[keep], hops[keep]
+    out = {"maze_distance": [], "median": [], "q25": [], "q75": [], "pairs": []}
+    for d in np.unique(hops):
+        q25, q50, q75 = np.quantile(lat[hops == d], [0.25, 0.5, 0.75])
+        for key, value in (("maze_distance", int(d)), ("median", float(q50)), ("q25", float(q25)),
+                           ("q75", float(q75)), ("pairs", int((hops == d).sum()))):
+            out[key].append(value)
+    return out
+
+
+@torch.no_grad()
 def latent_shortcuts(
     encoder: HilbertEncoder,
     observations: torch.Tensor,
@@ -100,24 +155,7 @@ def latent_shortcuts(
         (``cell``, ``median_relative``, ``min_relative``); ``m`` the median latent distance per hop over all pairs
         (the latent scale, for reports).
     """
-    task = get_task(task)
-    layout = task.layout()
-    xy = observations[:, :2].cpu().numpy().astype(np.float64)
-    owner = layout.xy_to_ij_array(xy)
-    cells, rows = [], []
-    for cell in layout.free_cells:
-        mine = np.flatnonzero((owner[:, 0] == cell[0]) & (owner[:, 1] == cell[1]))
-        if len(mine):
-            centre = np.asarray(layout.ij_to_xy(cell))
-            cells.append(cell)
-            rows.append(int(mine[np.argmin(((xy[mine] - centre) ** 2).sum(-1))]))
-    if len(cells) < 2:
-        raise OGBenchInputError(f"latent_shortcuts needs observations in at least 2 free cells of {task.name}'s maze, "
-                                f"got {len(cells)}")
-    z = encoder.encode(observations[rows].to(module_device(encoder))).double()
-    latent = torch.cdist(z, z).cpu().numpy()
-    ij = np.asarray(cells)
-    maze = layout.distance_table[ij[:, None, 0], ij[:, None, 1], ij[None, :, 0], ij[None, :, 1]].astype(np.float64)
+    cells, latent, maze = _cell_pairs(encoder, observations, task, "latent_shortcuts")
     a_idx, b_idx = np.triu_indices(len(cells), k=1)
     keep = maze[a_idx, b_idx] > 0
     a_idx, b_idx = a_idx[keep], b_idx[keep]

@@ -202,6 +202,12 @@ def write_report(run_dir: Path, results: dict) -> None:
                       + ("latent distance of the pairs as far apart in the maze" if same_distance else
                          f"latent distance per cell ({results['latent_shortcuts']['median_latent_per_cell']:.1f})")
                       + ".")
+    profile = results.get("latent_profile")
+    if profile and profile.get("maze_distance"):  # where the latent distance stops growing with the maze distance
+        hops = profile["maze_distance"]
+        shown = sorted({h for h in hops if h in (1, 2) or h % 5 == 0} | {hops[-1]})
+        lines[-1] += (" Median latent distance between cells d apart in the maze (`figures/latent_profile.png`): "
+                      + ", ".join(f"{h}: {profile['median'][hops.index(h)]:.0f}" for h in shown) + ".")
     turned = [m for m in methods if "turned_over" in ev[m]]
     if turned:  # the ant: how many episodes ended with it on its back (it cannot right itself)
         lines += ["", "Episodes in which the ant turned over (%):", "",

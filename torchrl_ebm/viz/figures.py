@@ -16,8 +16,8 @@ from torch.nn.utils import parametrize  # noqa: E402
 from torchrl_ebm.maze import MazeLayout  # noqa: E402
 from torchrl_ebm.viz.maze_plot import draw_maze  # noqa: E402
 
-__all__ = ["plot_energy_landscape", "plot_latent_plan", "plot_latent_distance_map", "plot_learning_curves",
-           "plot_rollouts", "save_figure"]
+__all__ = ["plot_energy_landscape", "plot_latent_plan", "plot_latent_distance_map", "plot_latent_profile",
+           "plot_learning_curves", "plot_rollouts", "save_figure"]
 
 
 def save_figure(fig, path: str | Path) -> Path:
@@ -112,6 +112,28 @@ def plot_latent_distance_map(encoder, observations: torch.Tensor, reference: tor
         ax.set_title(name)
         ax.legend(loc="lower right", fontsize=7)
     fig.suptitle(title or f"Spearman correlation {rho:.3f}")
+    return fig
+
+
+def plot_latent_profile(profiles: dict[str, dict], *, discount: float | None = None, title: str = ""):
+    """Median latent distance (with its interquartile band) against the maze distance, one line per profile.
+
+    ``profiles`` maps a label to :func:`~torchrl_ebm.evaluation.latent_profile`'s output. With ``discount``, the
+    bound ``1 / (1 - gamma)`` of a discounted Hilbert value is drawn too: a profile bending towards it is the
+    discount's saturation; one that goes flat below it no longer orders far cells."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.8), layout="constrained")
+    for label, prof in profiles.items():
+        d = np.asarray(prof["maze_distance"], dtype=float)
+        line, = ax.plot(d, prof["median"], marker="o", ms=2.5, lw=1.4, label=label)
+        ax.fill_between(d, prof["q25"], prof["q75"], color=line.get_color(), alpha=0.18, lw=0)
+    if discount is not None and discount < 1:
+        ax.axhline(1.0 / (1.0 - discount), color="0.4", ls="--", lw=1, label=f"1 / (1 - gamma), gamma = {discount:g}")
+    ax.set_xlabel("BFS maze distance between cell centres (cells)")
+    ax.set_ylabel("latent distance ||phi(a) - phi(b)||")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.set_title(title or "latent distance by maze distance (median, quartiles)")
     return fig
 
 
