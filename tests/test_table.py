@@ -206,6 +206,39 @@ def test_latent_geometry_per_task_from_hilp_runs_and_pipeline_summaries(tmp_path
     assert not (tmp_path / "out" / "latent_spearman.png").exists()
 
 
+def test_latent_profiles_per_task_from_hilp_runs_and_pipeline_summaries(tmp_path):
+    from torchrl_ebm.viz.table import plot_profiles, profiles
+
+    def prof(medians):
+        d = list(range(1, len(medians) + 1))
+        return {"maze_distance": d, "median": medians, "q25": medians, "q75": medians, "pairs": [1] * len(d)}
+
+    def write(name, res):
+        p = tmp_path / name / "results.json"
+        p.parent.mkdir(parents=True)
+        p.write_text(json.dumps(res))
+
+    write("a", {"task": "pointmaze-giant-navigate", "seed": 0, "agent": "hilp",
+                "final": {"hilp": {"overall": 0.1}, "latent_profile": prof([10.0, 20.0, 25.0])}})
+    write("b", {"task": "pointmaze-giant-navigate", "seed": 1, "latent_profile": prof([12.0, 22.0]),
+                "evaluation": {"hilp": {"overall": 0.3}}})
+    write("c", {"task": "pointmaze-medium-navigate", "seed": 0, "agent": "hilp",
+                "final": {"hilp": {"overall": 0.5}}})  # older than the measurement: none
+    paths = sorted(glob.glob(str(tmp_path / "**" / "results.json"), recursive=True))
+    got = profiles(paths)
+    assert set(got) == {"pointmaze-giant-navigate"} and set(got["pointmaze-giant-navigate"]) == {0, 1}
+    assert got["pointmaze-giant-navigate"][1]["median"] == [12.0, 22.0]
+    fig = plot_profiles(got)  # the seeds' mean at the distances both have: 1 and 2 cells
+    (line,) = fig.axes[0].lines
+    assert list(line.get_xdata()) == [1, 2] and list(line.get_ydata()) == [11.0, 21.0]
+    table([str(tmp_path / "**" / "results.json")], tmp_path / "out")
+    assert (tmp_path / "out" / "latent_profiles.png").read_bytes()[:4] == b"\x89PNG"
+    (tmp_path / "a" / "results.json").unlink()
+    (tmp_path / "b" / "results.json").unlink()
+    table([str(tmp_path / "**" / "results.json")], tmp_path / "out")  # none left: the old figure goes
+    assert not (tmp_path / "out" / "latent_profiles.png").exists()
+
+
 def test_validation_settings_table_marks_the_best_per_task_and_model(tmp_path):
     from torchrl_ebm.viz.table import validation_lines
 

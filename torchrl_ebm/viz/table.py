@@ -82,6 +82,46 @@ def shortcuts(paths: list[str], size: str | None = None) -> dict[str, dict[int, 
     return dict(out)
 
 
+def profiles(paths: list[str], size: str | None = None) -> dict[str, dict[int, dict]]:
+    """``{task: {seed: profile}}``: each HILP encoder's latent distance by maze distance
+    (:func:`~torchrl_ebm.evaluation.latent_profile`, measured at the end of HILP's training), from HILP runs'
+    results.json and pipeline summaries; runs older than that measurement have none. Last file wins per task and
+    seed, as in :func:`representation`."""
+    out: dict[str, dict[int, dict]] = defaultdict(dict)
+    for path, res in _runs(paths, size):
+        prof = res.get("latent_profile")
+        if prof is None and res.get("agent") == "hilp":
+            prof = (res.get("final") or {}).get("latent_profile")
+        if prof and prof.get("maze_distance") and "seed" in res:
+            out[get_task(res["task"]).name][int(res["seed"])] = prof
+    return dict(out)
+
+
+def plot_profiles(prof: dict[str, dict[int, dict]]):
+    """The median latent distance against the maze distance per OGBench task (the mean of its seeds' medians at
+    each distance every seed has), navigate solid, stitch dashed, explore dotted; one colour per maze. Where a
+    line goes flat, that task's encoders no longer order cells that far apart."""
+    fig, ax = plt.subplots(figsize=(8, 4.8), layout="constrained")
+    styles = {"navigate": "-", "stitch": "--", "explore": ":"}
+    colours = {}
+    for t in sorted(prof, key=_task_order):
+        task = get_task(t)
+        runs = list(prof[t].values())
+        common = sorted(set.intersection(*(set(r["maze_distance"]) for r in runs)))
+        medians = np.array([[r["median"][r["maze_distance"].index(d)] for d in common] for r in runs])
+        maze = t.split("-")[1] if t.count("-") >= 2 else t
+        colour = colours.setdefault(maze, f"C{len(colours)}")
+        ax.plot(common, medians.mean(0), ls=styles.get(task.dataset_type, "-."), color=colour, marker="o", ms=2,
+                lw=1.3, label=f"{t} ({len(runs)} seed{'s' if len(runs) > 1 else ''})")
+    ax.set_xlabel("BFS maze distance between cell centres (cells)")
+    ax.set_ylabel("median latent distance")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    ax.set_title("HILP encoders: latent distance by maze distance")
+    return fig
+
+
 def representation_lines(rho: dict[str, dict[int, float]], cells: dict, names: dict[str, str],
                          shortcut: dict[str, dict[int, float]] | None = None) -> list[str]:
     """The markdown table of :func:`representation` beside HILP's and the energy planner's success, and
@@ -371,7 +411,8 @@ def build_table(run_globs: list[str], out: str | Path, size: str | None = None, 
                 published: dict | None = None) -> dict:
     """Collects the results.json files matching ``run_globs`` into ``out``: ``table.md``, ``table.csv``,
     the success-vs-maze-size and per-category plots, and (when the runs hold HILP encoders) their
-    latent/maze Spearman per task (a table in ``table.md`` and ``latent_spearman.png``). ``names``: ``{method: label}`` of the measured
+    latent/maze Spearman per task (a table in ``table.md`` and ``latent_spearman.png``) and, where measured, their
+    latent distance by maze distance (``latent_profiles.png``). ``names``: ``{method: label}`` of the measured
     methods (the agent registry's :func:`~torchrl_ebm.agents.method_names`); ``published``:
     ``{task: {method: [mean, std]}}`` reference columns."""
     paths = sorted({p for g in run_globs for p in glob.glob(g, recursive=True)})
@@ -391,6 +432,11 @@ def build_table(run_globs: list[str], out: str | Path, size: str | None = None, 
         save_figure(plot_representation(ogbench_rho), out / "latent_spearman.png")
     else:  # none among these runs: no figure left from an earlier build of this folder
         (out / "latent_spearman.png").unlink(missing_ok=True)
+    prof = {t: v for t, v in profiles(paths, size).items() if get_task(t).source == "ogbench"}
+    if prof:
+        save_figure(plot_profiles(prof), out / "latent_profiles.png")
+    else:
+        (out / "latent_profiles.png").unlink(missing_ok=True)
     return {"files": paths, "tasks": tasks, "methods": methods,
             "cells": {f"{t}/{m}": c for (t, m), c in cells.items()}, "spearman": rho}
 
@@ -448,8 +494,8 @@ def write_docs_section(doc: str | Path, out: str | Path, runs: list[str]) -> Pat
     figures = doc.parent / "figures"
     figures.mkdir(exist_ok=True)
     links = []
-    for name in ("success_vs_maze_size.png", "success_per_category.png", "latent_spearman.png"):
-        if name == "latent_spearman.png" and not (out / name).exists():  # no HILP encoder among the runs
+    for name in ("success_vs_maze_size.png", "success_per_category.png", "latent_spearman.png", "latent_profiles.png"):
+        if name.startswith("latent_") and not (out / name).exists():  # no HILP encoder (or profile) among the runs
             continue
         target = figures / f"results_{name}"
         shutil.copyfile(out / name, target)
