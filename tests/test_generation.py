@@ -273,6 +273,49 @@ def test_an_interrupted_disk_backed_collection_leaves_nothing(tmp_path, monkeypa
     assert list(tmp_path.iterdir()) == []
 
 
+_KILLED_GENERATION = """
+import sys
+import torchrl_ebm.data.generation.generate as gen
+from pathlib import Path
+
+original = gen._collect_chunk
+
+def slow(indices):  # the second chunk never ends: the test kills the process there
+    out = original(indices)
+    if indices[0] > 0:
+        Path(sys.argv[2]).write_text("collecting")
+        import time
+        time.sleep(60)
+    return out
+
+gen._collect_chunk = slow
+gen.generate_dataset("pointmaze-medium-explore", sys.argv[1], num_episodes=40, episode_length=10, workers=1,
+                     progress=False, spill_above_bytes=0)
+"""
+
+
+def test_a_killed_disk_backed_collection_leaves_nothing(tmp_path):
+    """SIGTERM (``kill``, a scheduler's limit) mid-collection: the disk-backed arrays go, the process exits 143."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out, ready = tmp_path / "data", tmp_path / "ready"
+    proc = subprocess.Popen([sys.executable, "-c", _KILLED_GENERATION, str(out), str(ready)])
+    try:
+        deadline = time.monotonic() + 120
+        while not ready.exists():
+            assert proc.poll() is None and time.monotonic() < deadline, "the generation did not start"
+            time.sleep(0.05)
+        assert any(p.name.startswith(".") for p in out.iterdir())  # the disk-backed arrays' folder
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+    finally:
+        proc.kill()
+    assert list(out.iterdir()) == []
+
+
 def test_in_memory_collection_makes_no_temporary_folder(tmp_path, monkeypatch):
     import torchrl_ebm.data.generation.generate as gen
 

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from torchrl_ebm.checkpoint import atomic_write, atomic_write_text
+from torchrl_ebm.checkpoint import atomic_write, atomic_write_text, terminate_cleanly
 from torchrl_ebm.data.generation.collect import EpisodeArrays, collect_episode
 from torchrl_ebm.data.generation.policies import DirectionPolicy, make_direction_policy
 from torchrl_ebm.data.generation.simulator import LocomazeSimulator
@@ -128,6 +128,7 @@ def _atomic_savez(path: Path, arrays: dict[str, np.ndarray]) -> None:
     atomic_write(path, write)
 
 
+@terminate_cleanly()  # a kill (SIGTERM) mid-collection still removes the disk-backed arrays and temporaries
 def generate_dataset(
     task: OGBenchTask | str,
     data_dir: str | Path | None = None,
