@@ -104,7 +104,10 @@ def test_terminate_cleanly_restores_the_default_and_leaves_other_handlers_alone(
             assert exc.value.code == 128 + signal.SIGTERM
         assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
 
-        signal.signal(signal.SIGTERM, mine)
+        with terminate_cleanly():  # a handler installed inside the block is kept afterwards
+            signal.signal(signal.SIGTERM, mine)
+        assert signal.getsignal(signal.SIGTERM) is mine
+
         with terminate_cleanly():
             assert signal.getsignal(signal.SIGTERM) is mine
         assert signal.getsignal(signal.SIGTERM) is mine

@@ -316,6 +316,42 @@ def test_a_killed_disk_backed_collection_leaves_nothing(tmp_path):
     assert list(out.iterdir()) == []
 
 
+_POOLED_GENERATION = """
+import sys
+from torchrl_ebm.data.generation import generate_dataset
+generate_dataset("pointmaze-medium-explore", sys.argv[1], num_episodes=400, episode_length=1000, workers=2,
+                 progress=False, spill_above_bytes=0)
+"""
+
+
+def test_a_process_group_sigterm_of_a_pooled_collection_removes_its_arrays(tmp_path):
+    """A scheduler's kill (SIGTERM to the process group) reaches the workers too: the disk-backed arrays still go."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "data"
+    proc = subprocess.Popen([sys.executable, "-c", _POOLED_GENERATION, str(out)], start_new_session=True)
+    try:
+        deadline = time.monotonic() + 180
+        while not (out.exists() and any(p.name.startswith(".") for p in out.iterdir())):
+            assert proc.poll() is None and time.monotonic() < deadline, "the generation did not start"
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGTERM)
+        deadline = time.monotonic() + 60
+        while list(out.iterdir()) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert list(out.iterdir()) == []
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.wait()
+
+
 def test_in_memory_collection_makes_no_temporary_folder(tmp_path, monkeypatch):
     import torchrl_ebm.data.generation.generate as gen
 

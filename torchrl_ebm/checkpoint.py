@@ -47,7 +47,10 @@ def terminate_cleanly():
     Python's default SIGTERM action ends the process without running ``finally`` clauses, so a ``kill`` (or a
     scheduler's time limit) during a write left its temporary file behind. Inside this block the write's own
     clean-up runs, then the process exits with the status a SIGTERM gives a shell (143). A handler someone else
-    installed is left alone, as is everything off the main thread (where ``signal.signal`` cannot be called)."""
+    installed is left alone (before the block, or inside it: it is not reset afterwards), as is everything off the
+    main thread (where ``signal.signal`` cannot be called). Unlike the default action, the exit unwinds: ``finally``
+    clauses and ``atexit`` handlers run, and a SIGTERM handled inside a ``__del__`` is reported and lost, as any
+    exception there."""
     if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
         yield
         return
@@ -59,7 +62,16 @@ def terminate_cleanly():
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        if signal.getsignal(signal.SIGTERM) is _raise:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _block_sigterm():
+    """Blocks SIGTERM (it stays pending) and returns the undo, where that is possible: POSIX, the main thread."""
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+    return lambda: signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def atomic_write(path: str | Path, write) -> None:
@@ -73,14 +85,18 @@ def atomic_write(path: str | Path, write) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with terminate_cleanly():
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        os.close(fd)
+        tmp, unblock = None, _block_sigterm()  # a SIGTERM while the file is created waits until its name is known
         try:
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+            os.close(fd)
+            unblock()
             write(Path(tmp))
             os.chmod(tmp, path.stat().st_mode & 0o7777 if path.exists() else 0o666 & ~_umask())
             os.replace(tmp, path)
         finally:
-            Path(tmp).unlink(missing_ok=True)
+            unblock()  # (again: a no-op once done)
+            if tmp is not None:
+                Path(tmp).unlink(missing_ok=True)
 
 
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:

@@ -90,12 +90,12 @@ def _cell_pairs(encoder: HilbertEncoder, observations: torch.Tensor, task: OGBen
 def latent_profile(encoder: HilbertEncoder, observations: torch.Tensor, task: OGBenchTask | str) -> dict:
     """The latent distance between maze cells as a function of their maze distance: where the geometry flattens.
 
-    For a Hilbert value trained to its fixed point, the latent distance of two states ``t`` steps apart is the
-    discounted ``(1 - gamma^t) / (1 - gamma)``: it rises with the maze distance and bends towards ``1 / (1 -
-    gamma)``, but keeps rising, so the order of far cells survives. A profile that stops rising (the same median
-    at 20 and at 30 cells) means the encoder no longer tells far cells apart, and a latent planner aiming at a far
-    goal loses its direction. Cell pairs as in :func:`latent_shortcuts` (each free cell's dataset observation
-    nearest its centre).
+    For a Hilbert value trained to its fixed point, the latent distance of two states ``t`` env steps apart is the
+    discounted ``(1 - gamma^t) / (1 - gamma)``: with about ``k`` steps per cell it rises with the maze distance ``d``
+    as ``(1 - gamma^(k d)) / (1 - gamma)``, bending towards ``1 / (1 - gamma)`` but still rising, so the order of
+    far cells survives. A profile that stops rising well below that curve means the encoder no longer tells far
+    cells apart, and a latent planner aiming at a far goal loses its direction. Cell pairs as in
+    :func:`latent_shortcuts` (each free cell's dataset observation nearest its centre).
 
     Returns:
         ``{"maze_distance": [d, ...], "median": [...], "q25": [...], "q75": [...], "pairs": [...]}``: per BFS

@@ -206,8 +206,9 @@ def write_report(run_dir: Path, results: dict) -> None:
     if profile and profile.get("maze_distance"):  # where the latent distance stops growing with the maze distance
         hops = profile["maze_distance"]
         shown = sorted({h for h in hops if h in (1, 2) or h % 5 == 0} | {hops[-1]})
-        lines[-1] += (" Median latent distance between cells d apart in the maze (`figures/latent_profile.png`): "
-                      + ", ".join(f"{h}: {profile['median'][hops.index(h)]:.0f}" for h in shown) + ".")
+        lines[-1] += (" Median latent distance between cells d apart in the maze (d: distance; measured on the "
+                      "evaluation's dataset states, `figures/latent_profile.png` draws it on the figures' own): "
+                      + ", ".join(f"{h}: {profile['median'][hops.index(h)]:.3g}" for h in shown) + ".")
     turned = [m for m in methods if "turned_over" in ev[m]]
     if turned:  # the ant: how many episodes ended with it on its back (it cannot right itself)
         lines += ["", "Episodes in which the ant turned over (%):", "",

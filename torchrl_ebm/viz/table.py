@@ -99,8 +99,9 @@ def profiles(paths: list[str], size: str | None = None) -> dict[str, dict[int, d
 
 def plot_profiles(prof: dict[str, dict[int, dict]]):
     """The median latent distance against the maze distance per OGBench task (the mean of its seeds' medians at
-    each distance every seed has), navigate solid, stitch dashed, explore dotted; one colour per maze. Where a
-    line goes flat, that task's encoders no longer order cells that far apart."""
+    each distance every seed has), navigate solid, stitch dashed, explore dotted; one colour per maze and agent
+    (pointmaze dots, antmaze squares). Where a line goes flat, that task's encoders no longer order cells that far
+    apart. A task whose seeds share no distance is left out."""
     fig, ax = plt.subplots(figsize=(8, 4.8), layout="constrained")
     styles = {"navigate": "-", "stitch": "--", "explore": ":"}
     colours = {}
@@ -108,11 +109,13 @@ def plot_profiles(prof: dict[str, dict[int, dict]]):
         task = get_task(t)
         runs = list(prof[t].values())
         common = sorted(set.intersection(*(set(r["maze_distance"]) for r in runs)))
+        if not common:
+            continue
         medians = np.array([[r["median"][r["maze_distance"].index(d)] for d in common] for r in runs])
-        maze = t.split("-")[1] if t.count("-") >= 2 else t
-        colour = colours.setdefault(maze, f"C{len(colours)}")
-        ax.plot(common, medians.mean(0), ls=styles.get(task.dataset_type, "-."), color=colour, marker="o", ms=2,
-                lw=1.3, label=f"{t} ({len(runs)} seed{'s' if len(runs) > 1 else ''})")
+        colour = colours.setdefault((task.agent, task.maze), f"C{len(colours) % 10}")
+        ax.plot(common, medians.mean(0), ls=styles.get(task.dataset_type, "-."), color=colour,
+                marker="s" if task.agent == "ant" else "o", ms=2.5, lw=1.3,
+                label=f"{t} ({len(runs)} seed{'s' if len(runs) > 1 else ''})")
     ax.set_xlabel("BFS maze distance between cell centres (cells)")
     ax.set_ylabel("median latent distance")
     ax.set_ylim(bottom=0)

@@ -235,8 +235,13 @@ def generate_dataset(
         else:
             ctx = mp.get_context("spawn")
             with ctx.Pool(workers, initializer=_init_worker, initargs=(cfg, expert)) as pool:
-                for results in pool.imap_unordered(_collect_chunk, chunks):
-                    place(results)
+                try:
+                    for results in pool.imap_unordered(_collect_chunk, chunks):
+                        place(results)
+                except BaseException:  # the arrays go before the pool's teardown (which can block if a worker
+                    out = None         # killed with the parent died holding a queue lock)
+                    cleanup()
+                    raise
     except BaseException:
         out = None  # (a memmap holds its file open)
         cleanup()
