@@ -336,3 +336,17 @@ def test_the_report_says_how_often_the_ant_turned_over(tmp_path):
     res["evaluation"] = {"hilp": ev(0.1)}  # pointmaze: no such table
     write_report(tmp_path, res)
     assert "turned over" not in (tmp_path / "report.md").read_text()
+
+
+def test_a_finished_stage_saved_before_a_null_field_existed_is_reused(tmp_path):
+    from torchrl_ebm.trainers.pipeline import _check_finished_stage
+
+    stage = tmp_path / "hilp"
+    stage.mkdir()
+    (stage / "results.json").write_text(json.dumps({"requires": {}}))
+    (stage / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create({"seed": 0, "agent": {"loss": {"tau": 0.005}}})))
+    _check_finished_stage(stage, OmegaConf.create({"seed": 0, "agent": {"loss": {"tau": 0.005, "skill_tau": None}}}))
+    with pytest.raises(OGBenchInputError, match=r"different config.*agent\.loss\.skill_tau: \(absent\) != 0\.02"):
+        _check_finished_stage(stage, OmegaConf.create({"seed": 0, "agent": {"loss": {"tau": 0.005, "skill_tau": 0.02}}}))
+    with pytest.raises(OGBenchInputError, match=r"different config.*seed: 0 != 1"):
+        _check_finished_stage(stage, OmegaConf.create({"seed": 1, "agent": {"loss": {"tau": 0.005}}}))

@@ -47,3 +47,22 @@ def test_comparison_ignores_machine_fields_only():
     assert config_differences(comparable_config(a), comparable_config(b)) == [
         "agent.hilp_checkpoint: /a/hilp_model.pt != /b/hilp_model.pt", "agent.loss.alpha: 0.3 != 0.03"]
     assert a["threads"] == 2  # the input is left alone
+
+
+def test_a_field_added_later_with_a_null_default_keeps_published_runs_comparable(tmp_path):
+    from torchrl_ebm.trainers.publish import check_published, fill_added_fields
+
+    recorded = {"seed": 0, "agent": {"loss": {"tau": 0.005}}}  # published before agent.loss.skill_tau existed
+    now = {"seed": 0, "agent": {"loss": {"tau": 0.005, "skill_tau": None}}}
+    check_published(tmp_path / "results.json", now, recorded)  # null: "as before": the same run
+    assert recorded == {"seed": 0, "agent": {"loss": {"tau": 0.005}}}  # left alone
+    with pytest.raises(OGBenchInputError, match=r"agent\.loss\.skill_tau: \(absent\) != 0\.02"):
+        check_published(tmp_path / "results.json", {"seed": 0, "agent": {"loss": {"tau": 0.005, "skill_tau": 0.02}}},
+                        recorded)
+    # a field the published run had and the code no longer has is still a difference, and so is a null one
+    # that the recorded run set
+    with pytest.raises(OGBenchInputError, match=r"agent\.loss\.tau: 0\.005 != \(absent\)"):
+        check_published(tmp_path / "results.json", {"seed": 0, "agent": {"loss": {}}}, recorded)
+    with pytest.raises(OGBenchInputError, match=r"agent\.loss\.skill_tau: 0\.02 != None"):
+        check_published(tmp_path / "results.json", now, {"seed": 0, "agent": {"loss": {"tau": 0.005, "skill_tau": 0.02}}})
+    assert fill_added_fields({"a": 1}, {"a": 1, "b": {"c": None}}) == {"a": 1}  # only null leaves are filled

@@ -160,3 +160,32 @@ def test_bfloat16_precision_trains_in_mixed_precision_and_checks_its_value(small
     train(cfg("train.stop_after=10"), tmp_path / "resume", progress=False)
     with pytest.raises(OGBenchInputError, match="different config"):
         train(cfg("train.precision=bfloat16"), tmp_path / "resume", progress=False)
+
+
+def test_skill_tau_sets_the_skill_critics_target_rate_alone():
+    def agent(loss):
+        torch.manual_seed(0)
+        return HILPAgent(HILPAgent.make_config({"model": {"hidden": [16]}, "loss": loss}), "pointmaze-medium-navigate")
+
+    def moved(a):  # the fraction of the way each target moved toward its online network in one step
+        pairs = {"hilbert": (a.hilbert_loss.encoder_network_params, a.hilbert_loss.target_encoder_network_params),
+                 "skill": (a.skill_loss.qvalue_network_params, a.skill_loss.target_qvalue_network_params)}
+        with torch.no_grad():
+            for online, _ in pairs.values():
+                for p in online.values(True, True):
+                    p.add_(1.0)  # online = target + 1 everywhere
+        a.soft_update()
+        out = {}
+        for name, (online, target) in pairs.items():
+            gaps = [(o - t).detach() for o, t in zip(online.values(True, True), target.values(True, True))]
+            out[name] = {round(1.0 - float(g.max()), 6) for g in gaps} | {round(1.0 - float(g.min()), 6) for g in gaps}
+        return out
+
+    assert moved(agent({})) == {"hilbert": {0.005}, "skill": {0.005}}  # null: the skill critic follows tau
+    assert moved(agent({"skill_tau": 0.05})) == {"hilbert": {0.005}, "skill": {0.05}}
+    assert moved(agent({"tau": 0.02, "skill_tau": 0.005})) == {"hilbert": {0.02}, "skill": {0.005}}
+    assert agent({"skill_tau": 0.005}).soft_update_tau == 0.005  # equal rates: a seed stack can take them
+    with pytest.raises(OGBenchInputError, match=r"skill_tau=0\.05 differs from agent\.loss\.tau=0\.005.*seed stack"):
+        agent({"skill_tau": 0.05}).soft_update_tau
+    with pytest.raises(OGBenchInputError, match=r"agent\.loss\.skill_tau=1\.5: a Polyak rate must be in \(0, 1\]"):
+        agent({"skill_tau": 1.5})

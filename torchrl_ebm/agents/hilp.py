@@ -16,6 +16,7 @@ from tensordict import TensorDictBase
 from torchrl_ebm.agents.base import Agent, OfflineData
 from torchrl_ebm.agents.registry import register_agent
 from torchrl_ebm.devices import module_device
+from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.evaluation import latent_maze_distance_correlation, latent_profile, latent_shortcuts
 from torchrl_ebm.modules import HilbertEncoder, make_skill_actor, make_skill_critic, make_skill_value
 from torchrl_ebm.objectives import ForeachSoftUpdate, HilbertRepresentationLoss, sample_unit_skills, SkillPolicyLoss
@@ -69,7 +70,8 @@ class HILPAgent(Agent):
                 "skill_discount": 0.99,      # gamma of the skill critic
                 "awr_temperature": 10.0,     # AWR inverse temperature beta
                 "awr_max_weight": 100.0,     # AWR weight cap
-                "tau": 0.005,                # Polyak rate of the target encoder and critic
+                "tau": 0.005,                # Polyak rate of the target encoder (and of the critic's)
+                "skill_tau": None,           # Polyak rate of the target skill critic (null: tau, as HILP)
             },
             "optim": {
                 "lr": 3.0e-4,                # one Adam over all parameters, no schedule, no clipping
@@ -100,8 +102,23 @@ class HILPAgent(Agent):
         self.skill_loss = SkillPolicyLoss(self.actor, critic, value, self.encoder, expectile=lc.skill_expectile,
                                           temperature=lc.awr_temperature, max_weight=lc.awr_max_weight,
                                           discount=lc.skill_discount, skills="from_batch")
+        skill_tau = lc.tau if lc.get("skill_tau") is None else lc.skill_tau
+        for name, rate in (("tau", lc.tau), ("skill_tau", skill_tau)):
+            if not 0.0 < float(rate) <= 1.0:
+                raise OGBenchInputError(f"agent.loss.{name}={rate}: a Polyak rate must be in (0, 1]")
         self.target_updaters = [ForeachSoftUpdate(self.hilbert_loss, tau=lc.tau),
-                                ForeachSoftUpdate(self.skill_loss, tau=lc.tau)]
+                                ForeachSoftUpdate(self.skill_loss, tau=skill_tau)]
+
+    @property
+    def soft_update_tau(self) -> float | None:
+        """One rate for a seed stack's targets: refused when ``loss.skill_tau`` differs from ``loss.tau``
+        (a stack steps every target tensor at one rate)."""
+        lc = self.config.loss
+        if lc.get("skill_tau") is not None and float(lc.skill_tau) != float(lc.tau):
+            raise OGBenchInputError(
+                f"agent.loss.skill_tau={lc.skill_tau} differs from agent.loss.tau={lc.tau}: a seed stack "
+                f"(seeds=[...]) steps every target network at one rate; train the seeds one at a time (seed=<s>)")
+        return super().soft_update_tau
 
     # --- training ------------------------------------------------------------------------
     def prepare(self, batch: TensorDictBase) -> TensorDictBase:

@@ -18,7 +18,8 @@ from torchrl_ebm.envs import make_ogbench_env
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.tasks import get_task
 from torchrl_ebm.trainers.offline import model_file, train
-from torchrl_ebm.trainers.publish import check_published, code_version, copy_published, read_json
+from torchrl_ebm.trainers.publish import (check_published, code_version, config_differences, copy_published,
+                                         fill_added_fields, read_json)
 
 __all__ = ["run_pipeline", "agent_chain", "pipeline_chain", "write_report", "task_stage_defaults", "stage_overrides"]
 
@@ -134,9 +135,14 @@ def _check_finished_stage(stage_dir: Path, stage_cfg: DictConfig) -> None:
     """A finished stage is reused only if it was run with the config composed now, on the same inputs."""
     saved = stage_dir / "config.yaml"
     if saved.exists() and saved.read_text() != OmegaConf.to_yaml(stage_cfg, resolve=True):
-        raise OGBenchInputError(
-            f"{stage_dir} holds a finished stage trained with a different config than this run's (changed "
-            f"overrides, size or device?); use another run folder (hydra.run.dir=...) or delete {stage_dir}")
+        now = OmegaConf.to_container(stage_cfg, resolve=True)
+        then = fill_added_fields(OmegaConf.to_container(OmegaConf.load(saved), resolve=True), now)
+        diff = config_differences(then, now)
+        if diff:
+            raise OGBenchInputError(
+                f"{stage_dir} holds a finished stage trained with a different config than this run's (saved != "
+                f"now: {'; '.join(diff[:5])}{'; ...' if len(diff) > 5 else ''}); use another run folder "
+                f"(hydra.run.dir=...) or delete {stage_dir}")
     for field, req in json.loads((stage_dir / "results.json").read_text()).get("requires", {}).items():
         if not Path(req["path"]).is_file() or file_digest(req["path"]) != req["sha256"]:
             raise OGBenchInputError(f"{stage_dir} was trained on another {req['agent']} model than the one now at "

@@ -16,8 +16,8 @@ from pathlib import Path
 from torchrl_ebm.checkpoint import atomic_copy
 from torchrl_ebm.errors import OGBenchInputError
 
-__all__ = ["comparable_config", "config_differences", "check_published", "copy_published", "read_json",
-           "code_version"]
+__all__ = ["comparable_config", "config_differences", "fill_added_fields", "check_published", "copy_published",
+           "read_json", "code_version"]
 
 # fields that do not change a run's results: where its files are, how many threads it used, how it logs,
 # validates (under a forked RNG) and checkpoints, whether it resumed, whether it was one run or a seed of a
@@ -71,10 +71,34 @@ def config_differences(a, b, prefix: str = "") -> list[str]:
     return [] if a == b else [f"{prefix[:-1] if prefix.endswith('.') else prefix}: {a} != {b}"]
 
 
+def fill_added_fields(recorded, now):
+    """``recorded`` with every field that ``now`` sets to ``None`` and ``recorded`` lacks added as ``None``.
+
+    The convention that lets the configs grow: a field added to an agent or recipe config after runs were
+    recorded defaults to ``null``, meaning "as the code behaved before the field existed" (e.g. a separate
+    rate that falls back to an existing one). A run recorded before the field existed then compares equal
+    to a run now at that default, so committed results stay reusable; a field set to anything else, or a
+    field that was removed (in ``recorded``, not in ``now``), is still a difference.
+
+    Examples:
+        >>> fill_added_fields({"loss": {"tau": 0.005}}, {"loss": {"tau": 0.005, "skill_tau": None}})
+        {'loss': {'tau': 0.005, 'skill_tau': None}}
+        >>> fill_added_fields({"loss": {"tau": 0.005}}, {"loss": {"tau": 0.005, "skill_tau": 0.01}})
+        {'loss': {'tau': 0.005}}
+    """
+    if not (isinstance(recorded, dict) and isinstance(now, dict)):
+        return recorded
+    out = {key: fill_added_fields(value, now.get(key)) for key, value in recorded.items()}
+    out.update({key: None for key, value in now.items() if value is None and key not in recorded})
+    return out
+
+
 def check_published(path: Path, now: dict, recorded: dict, requires: tuple[str, ...] = ()) -> None:
     """Raises :class:`~torchrl_ebm.errors.OGBenchInputError` when the run published at ``path`` was
-    trained with other settings than ``now`` (both compared by :func:`comparable_config`)."""
-    diff = config_differences(comparable_config(recorded, requires), comparable_config(now, requires))
+    trained with other settings than ``now`` (both compared by :func:`comparable_config`; a field that
+    ``recorded`` lacks and ``now`` leaves at ``None`` is not a difference: :func:`fill_added_fields`)."""
+    diff = config_differences(comparable_config(fill_added_fields(recorded, now), requires),
+                              comparable_config(now, requires))
     if diff:
         shown = "; ".join(diff[:5]) + (f"; and {len(diff) - 5} more" if len(diff) > 5 else "")
         raise OGBenchInputError(
