@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -285,3 +286,32 @@ def test_each_category_averages_every_method_over_the_same_tasks():
     assert heights[1] == 20.0 and heights[3] == 60.0
     labels = [t.get_text() for t in ax.get_xticklabels()]
     assert labels == ["pointmaze\nnavigate\n(1 of 2 tasks)", "pointmaze\nstitch\n(tasks differ)"]
+
+
+def test_the_maze_size_plot_has_a_panel_per_family_and_type_with_the_published_lines_beside_ours():
+    from torchrl_ebm.viz.table import plot_maze_size
+
+    names = method_names()
+    cells = {("pointmaze-medium-navigate", "gcbc"): (10.0, 2.0, 2), ("pointmaze-large-navigate", "gcbc"): (40.0, 0, 1),
+             ("pointmaze-medium-navigate", "ebm"): (90.0, 1.0, 2), ("pointmaze-medium-stitch", "ebm"): (60.0, 0, 1),
+             ("antmaze-medium-navigate", "ebm"): (20.0, 0, 1)}
+    published = {"pointmaze-medium-navigate": {"GCBC": [9, 6], "QRL": [82, 5]},
+                 "pointmaze-giant-navigate": {"GCBC": [1, 2]}, "pointmaze-medium-stitch": {"GCBC": [23, 18]}}
+    tasks = sorted({t for t, _ in cells})
+    fig = plot_maze_size(tasks, ["gcbc", "ebm"], cells, names, published)
+    shown = [ax for ax in fig.axes if ax.get_visible() and ax.axison]
+    assert [ax.get_title() for ax in shown] == ["pointmaze navigate", "pointmaze stitch", "antmaze navigate"]
+    nav = shown[0]
+    def labelled(ax):  # our lines are error bars (their container has the label), the published ones plain lines
+        out = {ln.get_label(): ln for ln in ax.get_lines() if not ln.get_label().startswith("_")}
+        return {**out, **{c.get_label(): c.lines[0] for c in ax.containers}}
+
+    lines = labelled(nav)
+    ours, paper = lines["GCBC (ours)"], lines["GCBC (published)"]
+    assert list(ours.get_ydata()[:2]) == [10.0, 40.0] and np.isnan(ours.get_ydata()[2])
+    assert paper.get_ydata()[0] == 9 and np.isnan(paper.get_ydata()[1]) and paper.get_ydata()[2] == 1
+    assert paper.get_linestyle() == "--" and ours.get_linestyle() == "-" and paper.get_color() == ours.get_color()
+    assert lines["QRL (published)"].get_color() not in {ours.get_color(), lines["EBM planner (ours)"].get_color()}
+    assert "EBM planner (ours)" in lines and "QRL (published)" in lines
+    # no published value for antmaze here: that panel has our line only
+    assert set(labelled(shown[2])) == {"EBM planner (ours)"}

@@ -348,30 +348,68 @@ def write_table(out: Path, tasks, methods, cells, published: dict, names: dict[s
         csv.writer(f).writerows([header] + rows)
 
 
-def plot_maze_size(tasks, methods, cells, names):
-    """Success vs maze size, one line per method and dataset type (paper Fig. 3)."""
-    fig, ax = plt.subplots(figsize=(6, 4))
+def plot_maze_size(tasks, methods, cells, names, published: dict | None = None):
+    """Success vs maze size (paper Fig. 3): one panel per family and dataset type (pointmaze navigate,
+    pointmaze stitch, ...; the families are never averaged together), one line per measured method
+    (mean over seeds, the seeds' std as error bars) and, dashed with open markers, each published method
+    of ``published`` (``{task: {label: [mean, std]}}``) in the colour of the measured method of the same
+    label (GCBC beside our GCBC), so a column of ours can be read against the paper's at each size."""
     mazes = ["medium", "large", "giant"]
-    groups = sorted({(table_family(t), get_task(t).dataset_type) for t in tasks})
-    styles = [(mk, ls) for ls in ("-", "--", ":", "-.") for mk in "os^Dv"]
-    # one line per method and (point / ant, dataset type): the families are never averaged; a method keeps
-    # its colour, a (family, dataset type) its marker and dash, so no two lines look alike
-    for i, m in enumerate(methods):
-        for j, (family, dtype) in enumerate(groups):
-            ys = []
-            for maze in mazes:
-                vals = [cells[(t, m)][0] for t in tasks if (t, m) in cells and get_task(t).maze == maze
-                        and get_task(t).dataset_type == dtype and table_family(t) == family]
-                ys.append(np.mean(vals) if vals else np.nan)
+    present = {(table_family(t), get_task(t).dataset_type) for t in tasks}
+    families = sorted({f for f, _ in present}, key=lambda f: (f != "pointmaze", f))  # rows: pointmaze first
+    dtypes = [d for d in ("navigate", "stitch", "explore") if any(d == dt for _, dt in present)]  # columns
+    published = published or {}
+    pub_labels = sorted({m for t in published for m in published[t]})
+    colour = {m: f"C{i % 10}" for i, m in enumerate(methods)}
+    by_label = {names[m]: colour[m] for m in methods}
+    extra = iter(f"C{i % 10}" for i in range(len(methods), len(methods) + len(pub_labels)))
+    pub_colour = {lab: by_label.get(lab) or next(extra) for lab in pub_labels}
+    rows, cols = max(1, len(families)), max(1, len(dtypes))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols + 2.6, 3.2 * rows + 0.4), sharey=True, squeeze=False)
+    handles = {}
+    for (r, family), (c, dtype) in ((rf, cd) for rf in enumerate(families) for cd in enumerate(dtypes)):
+        ax = axes[r][c]
+        if (family, dtype) not in present:
+            ax.set_axis_off()
+            continue
+        in_group = {maze: [t for t in tasks if get_task(t).maze == maze and get_task(t).dataset_type == dtype
+                           and table_family(t) == family] for maze in mazes}
+        x = np.arange(len(mazes))
+        for m in methods:
+            ys = np.array([np.mean([cells[(t, m)][0] for t in in_group[z] if (t, m) in cells] or [np.nan])
+                           for z in mazes])
+            es = np.array([np.mean([cells[(t, m)][1] for t in in_group[z] if (t, m) in cells] or [np.nan])
+                           for z in mazes])
             if not np.isnan(ys).all():
-                marker, dash = styles[j % len(styles)]
-                ax.plot(mazes, ys, marker=marker, linestyle=dash, color=f"C{i % 10}", label=f"{names[m]} / {family} {dtype}")
-    ax.set_xlabel("maze size")
-    ax.set_ylabel("success rate (%)")
-    ax.set_ylim(0, 100)
-    ax.set_title("success vs maze size")
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the axes: never over a bar
+                h = ax.errorbar(x, ys, yerr=es, marker="o", color=colour[m], capsize=3, label=f"{names[m]} (ours)")
+                handles.setdefault(f"{names[m]} (ours)", h)
+        # the published values of the same family and dataset type (every maze size OGBench reports)
+        pub_group = {maze: [t for t in published if t in _ogbench_names() and get_task(t).maze == maze
+                            and get_task(t).dataset_type == dtype and table_family(t) == family] for maze in mazes}
+        for lab in pub_labels:
+            ys = np.array([np.mean([published[t][lab][0] for t in pub_group[z] if lab in published[t]] or [np.nan])
+                           for z in mazes], dtype=float)
+            if not np.isnan(ys).all():
+                (h,) = ax.plot(x, ys, marker="o", markerfacecolor="none", linestyle="--", color=pub_colour[lab],
+                               alpha=0.8, label=f"{lab} (published)")
+                handles.setdefault(f"{lab} (published)", h)
+        ax.set_xticks(x, mazes)
+        ax.set_xlabel("maze size")
+        ax.set_title(f"{family} {dtype}")
+        ax.set_ylim(0, 100)
+    for row in axes:
+        row[0].set_ylabel("success rate (%)")
+    order = [k for k in handles if k.endswith("(ours)")] + [k for k in handles if k.endswith("(published)")]
+    fig.legend([handles[k] for k in order], order, fontsize=7, loc="upper left", bbox_to_anchor=(0.995, 0.95))
+    fig.suptitle("success vs maze size (solid: measured here; dashed: OGBench paper, 1M steps x 1024)", fontsize=9)
+    fig.tight_layout()
     return fig
+
+
+def _ogbench_names() -> set[str]:
+    from torchrl_ebm.tasks import list_tasks
+
+    return {t for t in list_tasks() if get_task(t).source == "ogbench"}
 
 
 def plot_categories(tasks, methods, cells, names):
@@ -429,7 +467,7 @@ def build_table(run_globs: list[str], out: str | Path, size: str | None = None, 
     write_costs(out, costs(paths, size))
     ogbench_tasks = [t for t in tasks if get_task(t).source == "ogbench"]  # the plots are OGBench's figures
     plotted = [m for m in methods if any((t, m) in cells for t in ogbench_tasks)]
-    save_figure(plot_maze_size(ogbench_tasks, plotted, cells, names), out / "success_vs_maze_size.png")
+    save_figure(plot_maze_size(ogbench_tasks, plotted, cells, names, published), out / "success_vs_maze_size.png")
     save_figure(plot_categories(ogbench_tasks, plotted, cells, names), out / "success_per_category.png")
     if ogbench_rho:  # the plot is OGBench's tasks' (the table lists the others too, marked)
         save_figure(plot_representation(ogbench_rho), out / "latent_spearman.png")
