@@ -286,6 +286,15 @@ def test_each_category_averages_every_method_over_the_same_tasks():
     assert heights[1] == 20.0 and heights[3] == 60.0
     labels = [t.get_text() for t in ax.get_xticklabels()]
     assert labels == ["pointmaze\nnavigate\n(1 of 2 tasks)", "pointmaze\nstitch\n(tasks differ)"]
+    # the published mean of the same method over the same tasks: a tick across its bar
+    published = {"pointmaze-medium-navigate": {"GCBC": [9, 6]}, "pointmaze-large-navigate": {"GCBC": [29, 6]},
+                 "pointmaze-medium-stitch": {"GCBC": [23, 18]}}
+    ax = plot_categories(tasks, ["gcbc", "ebm"], cells, names, published).axes[0]
+    ticks = [ln for ln in ax.get_lines()]
+    assert [list(ln.get_ydata()) for ln in ticks] == [[9, 9], [23, 23]]  # navigate: medium only, as the bar
+    bars = ax.patches[:2]  # gcbc's: navigate, stitch
+    for ln, bar in zip(ticks, bars):
+        assert np.allclose(ln.get_xdata(), [bar.get_x(), bar.get_x() + bar.get_width()])
 
 
 def test_the_maze_size_plot_has_a_panel_per_family_and_type_with_the_published_lines_beside_ours():

@@ -412,10 +412,12 @@ def _ogbench_names() -> set[str]:
     return {t for t in list_tasks() if get_task(t).source == "ogbench"}
 
 
-def plot_categories(tasks, methods, cells, names):
+def plot_categories(tasks, methods, cells, names, published: dict | None = None):
     """Mean success per dataset category (navigate / stitch / explore), per method (paper Fig. 4), every
     method of a category over the same tasks (those all of them were run on; the label gives their count
-    when it is not every task of the category)."""
+    when it is not every task of the category). A black tick on a bar: the published mean of the method
+    of the same label (``published``: ``{task: {label: [mean, std]}}``) over the same tasks as the bar."""
+    published = published or {}
     # one group per (point / ant, category): the two families are never averaged together
     cats = [(a, c) for a in ("point", "ant") for c in ("navigate", "stitch", "explore")
             if any(get_task(t).agent == a and get_task(t).dataset_type == c for t in tasks)]
@@ -433,12 +435,20 @@ def plot_categories(tasks, methods, cells, names):
         labels.append(f"{a}maze\n{c}{note}")
     fig, ax = plt.subplots(figsize=(6, 4))
     width = 0.8 / max(1, len(methods))
+    ticked = False
     for i, m in enumerate(methods):
         ys = []
         for (a, c), common in zip(cats, groups):
             pool = common if common is not None else [t for t in tasks if get_task(t).agent == a
                                                       and get_task(t).dataset_type == c]
             ys.append(np.mean([cells[(t, m)][0] for t in pool if (t, m) in cells] or [np.nan]))
+            mine = [t for t in pool if (t, m) in cells]
+            if mine and all(names[m] in published.get(t, {}) for t in mine):  # the paper's, over the same tasks
+                ref = np.mean([published[t][names[m]][0] for t in mine])
+                x = len(ys) - 1 + i * width
+                ax.plot([x - width / 2, x + width / 2], [ref, ref], color="black", linewidth=1.5,
+                        label="published (OGBench), same tasks" if not ticked else None)
+                ticked = True
         ax.bar(np.arange(len(cats)) + i * width, ys, width, label=names[m])
     ax.set_xticks(np.arange(len(cats)) + width * (len(methods) - 1) / 2, labels)
     ax.set_ylabel("success rate (%)")
@@ -468,7 +478,7 @@ def build_table(run_globs: list[str], out: str | Path, size: str | None = None, 
     ogbench_tasks = [t for t in tasks if get_task(t).source == "ogbench"]  # the plots are OGBench's figures
     plotted = [m for m in methods if any((t, m) in cells for t in ogbench_tasks)]
     save_figure(plot_maze_size(ogbench_tasks, plotted, cells, names, published), out / "success_vs_maze_size.png")
-    save_figure(plot_categories(ogbench_tasks, plotted, cells, names), out / "success_per_category.png")
+    save_figure(plot_categories(ogbench_tasks, plotted, cells, names, published), out / "success_per_category.png")
     if ogbench_rho:  # the plot is OGBench's tasks' (the table lists the others too, marked)
         save_figure(plot_representation(ogbench_rho), out / "latent_spearman.png")
     else:  # none among these runs: no figure left from an earlier build of this folder
