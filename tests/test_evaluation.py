@@ -335,3 +335,86 @@ def test_latent_profile_gives_the_quartiles_of_the_cell_pairs_latent_distance_pe
     assert len(fig.axes[0].lines) == 2  # the profile and the 1 / (1 - gamma) bound
     with pytest.raises(OGBenchInputError, match="latent_profile needs observations in at least 2 free cells"):
         latent_profile(enc, centres[:1], "pointmaze-medium-navigate")
+
+
+def _walk(latent, maze, start, goal, radius):  # greedy descent one step at a time, for the tests
+    c = start
+    while c != goal:
+        near = [n for n in range(len(latent)) if 1 <= maze[c, n] <= radius]
+        n = min(near, key=lambda k: (latent[k, goal], k))
+        if latent[n, goal] >= latent[c, goal]:
+            return c
+        c = n
+    return c
+
+
+def test_descent_ends_follow_greedy_descent_and_reach_every_goal_when_latent_is_the_maze_distance():
+    from torchrl_ebm.evaluation import descent_ends
+
+    layout = maze_layout("medium")
+    cells = layout.free_cells
+    ij = np.asarray(cells)
+    maze = layout.distance_table[ij[:, None, 0], ij[:, None, 1], ij[None, :, 0], ij[None, :, 1]]
+    # latent = maze distance: every cell has a neighbour one hop closer, so every descent reaches its goal
+    assert (descent_ends(maze.astype(float), maze) == np.arange(len(cells))[:, None]).all()
+    # a random latent: the same ends as walking cell by cell (radius 1 and 2)
+    gen = np.random.default_rng(0)
+    noisy = maze + gen.uniform(-1.5, 1.5, maze.shape)
+    noisy = (noisy + noisy.T) / 2
+    np.fill_diagonal(noisy, 0)
+    for radius in (1, 2):
+        ends = descent_ends(noisy, maze, radius)
+        for g in range(0, len(cells), 7):
+            for s in range(len(cells)):
+                assert ends[g, s] == _walk(noisy, maze, s, g, radius)
+    stuck = (descent_ends(noisy, maze, 1) != np.arange(len(cells))[:, None]).mean()
+    assert 0 < stuck and (descent_ends(noisy, maze, 2) != np.arange(len(cells))[:, None]).mean() < stuck
+
+
+def test_latent_descent_finds_where_an_xy_encoder_stalls_behind_walls():
+    from torchrl_ebm import OGBenchInputError
+    from torchrl_ebm.evaluation import latent_descent, task_cells
+
+    enc = HilbertEncoder(2, latent_dim=2, num_cells=(), ensemble_size=1)  # phi(s) = xy: straight-line distances
+    with torch.no_grad():
+        enc.ensemble.params[0]["0", "weight"].copy_(torch.eye(2))
+        enc.ensemble.params[0]["0", "bias"].zero_()
+    layout = maze_layout("medium")
+    cells = layout.free_cells
+    centres = torch.tensor([layout.ij_to_xy(c) for c in cells], dtype=torch.float32)
+    obs = torch.cat([centres + 0.7, centres])
+    res = latent_descent(enc, obs, "pointmaze-medium-navigate", top=3)
+    latent = torch.cdist(centres.double(), centres.double()).numpy()
+    ij = np.asarray(cells)
+    maze = layout.distance_table[ij[:, None, 0], ij[:, None, 1], ij[None, :, 0], ij[None, :, 1]]
+    ends = {(s, g): _walk(latent, maze, s, g, 1) for s in range(len(cells)) for g in range(len(cells)) if s != g}
+    assert res["reach"] == pytest.approx(np.mean([ends[k] == k[1] for k in ends]))
+    assert 0 < res["reach"] < 1  # straight lines lead into the walls of a maze
+    for d, r in zip(res["maze_distance"], res["reach_by_distance"]):
+        assert r == pytest.approx(np.mean([ends[k] == k[1] for k in ends if maze[k] == d]))
+    assert res["reach_by_distance"][0] == 1.0  # a neighbouring goal is always one step away
+    dead = {g: {ends[(s, g)] for s in range(len(cells)) if s != g and ends[(s, g)] != g} for g in range(len(cells))}
+    assert res["dead_ends_per_goal"] == pytest.approx(np.mean([len(v) for v in dead.values()]))
+    worst = res["worst_goals"][0]
+    assert {tuple(c) for c in worst["dead_ends"]} == {cells[c] for c in dead[cells.index(tuple(worst["cell"]))]}
+    for got, (start, goal) in zip(res["tasks"], task_cells("pointmaze-medium-navigate")):
+        end = ends[(cells.index(start), cells.index(goal))]
+        assert got["reached"] == (end == cells.index(goal)) and tuple(got["stops_at"]) == cells[end]
+        assert got["stops_hops_from_goal"] == maze[end, cells.index(goal)]
+    assert latent_descent(enc, obs, "pointmaze-medium-navigate", radius=3)["reach"] > res["reach"]
+    # toward one goal (for the figure): each cell's end, as walked
+    goal = task_cells("pointmaze-medium-navigate")[0][1]
+    toward = latent_descent(enc, obs, "pointmaze-medium-navigate", goal=goal)["toward"]
+    assert toward["goal"] == list(goal) and [tuple(c) for c in toward["cells"]] == cells
+    assert [tuple(e) for e in toward["ends"]] == [
+        cells[ends[(k, cells.index(goal))]] if k != cells.index(goal) else goal for k in range(len(cells))]
+    from torchrl_ebm.viz import plot_latent_descent
+
+    fig = plot_latent_descent({**res, "toward": toward}, layout)
+    red = sum(tuple(e) != goal for e in toward["ends"])
+    patches = [p for p in fig.axes[0].patches if p.get_alpha() == 0.35]
+    assert len(patches) == len(cells) and sum(p.get_facecolor()[0] > 0.5 for p in patches) == red  # red cells
+    with pytest.raises(OGBenchInputError, match=r"goal cell \(0, 0\) is not a free cell"):
+        latent_descent(enc, obs, "pointmaze-medium-navigate", goal=(0, 0))
+    with pytest.raises(OGBenchInputError, match="latent_descent needs observations in at least 2 free cells"):
+        latent_descent(enc, centres[:1], "pointmaze-medium-navigate")

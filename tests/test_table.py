@@ -161,7 +161,7 @@ def test_table_families_are_ogbench_point_and_ant_mazes_only():
 
 
 def test_latent_geometry_per_task_from_hilp_runs_and_pipeline_summaries(tmp_path):
-    from torchrl_ebm.viz.table import representation, shortcuts
+    from torchrl_ebm.viz.table import descents, representation, shortcuts
 
     def write(name, res):
         p = tmp_path / name / "results.json"
@@ -172,8 +172,10 @@ def test_latent_geometry_per_task_from_hilp_runs_and_pipeline_summaries(tmp_path
     write("a", {"task": "pointmaze-giant-stitch", "seed": 0, "agent": "hilp",
                 "final": {"hilp": {"overall": 0.1}, "latent_maze_correlation": {"spearman": 0.5},
                           "latent_shortcuts": {"reference": "same_maze_distance",
-                                               "pairs": [{"cells": [[1, 1], [3, 1]], "relative": 0.8}]}}})
+                                               "pairs": [{"cells": [[1, 1], [3, 1]], "relative": 0.8}]},
+                          "latent_descent": {"reach": 0.75, "tasks": []}}})
     write("b", {"task": "pointmaze-giant-stitch", "seed": 1, "latent_maze_spearman": 0.7,
+                "latent_descent": {"reach": 0.25, "tasks": []},
                 "latent_shortcuts": {"reference": "same_maze_distance",
                                      "pairs": [{"cells": [[1, 1], [1, 3]], "relative": 0.4},
                                                {"cells": [[1, 1], [2, 3]], "relative": 0.6}]},
@@ -188,13 +190,16 @@ def test_latent_geometry_per_task_from_hilp_runs_and_pipeline_summaries(tmp_path
     assert representation(paths) == want
     # the most wall-crossing pair of each encoder (the first of its pairs): seed 0's 0.8, seed 1's 0.4
     assert shortcuts(paths) == {"pointmaze-giant-stitch": {0: 0.8, 1: 0.4}}
+    assert descents(paths) == {"pointmaze-giant-stitch": {0: 0.75, 1: 0.25}}
     info = table([str(tmp_path / "**" / "results.json")], tmp_path / "out")
     assert info["spearman"] == want
     md = (tmp_path / "out" / "table.md").read_text()
     # mean 0.6, population std 0.1; HILP's success over both seeds (10, 30), the energy planner's one seed
     # the shortcut column: mean 0.6, population std 0.2 over the two seeds; none for the older-style run
-    assert "| pointmaze-giant-stitch | 0.600 ± 0.100 (2) | 20.0 ± 10.0 (2) | – | 60.0 ± 0.0 (1) | 0.60 ± 0.20 (2) |" in md
-    assert "| PointMaze_Medium-v3 (gymnasium-robotics, not OGBench) | 0.900 ± 0.000 (1) | 50.0 ± 0.0 (1) | – | – | – |" in md
+    # the descent column: 50 ± 25 % over the two seeds
+    assert ("| pointmaze-giant-stitch | 0.600 ± 0.100 (2) | 20.0 ± 10.0 (2) | – | 60.0 ± 0.0 (1) | 0.60 ± 0.20 (2) | "
+            "50.0 ± 25.0 (2) |") in md
+    assert "| PointMaze_Medium-v3 (gymnasium-robotics, not OGBench) | 0.900 ± 0.000 (1) | 50.0 ± 0.0 (1) | – | – | – | – |" in md
     assert (tmp_path / "out" / "latent_spearman.png").read_bytes()[:4] == b"\x89PNG"
     assert "| PointMaze_Medium-v3 (gymnasium-robotics, not OGBench) | 0.900 ± 0.000 (1) |" in md.split("Latent geometry")[1]
     assert md.split("Latent geometry")[1].index("pointmaze-giant-stitch") < md.split("Latent geometry")[1].index("PointMaze")

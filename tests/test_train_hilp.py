@@ -37,7 +37,11 @@ def test_tiny_end_to_end(small_navigate, cfg, tmp_path):
         assert (run / f).exists(), f
     saved = json.loads((run / "results.json").read_text())
     assert saved["steps"] == 20 and saved["agent"] == "hilp"
-    assert set(saved["final"]) == {"hilp", "hilp_plan", "latent_maze_correlation", "latent_shortcuts", "latent_profile"}
+    assert set(saved["final"]) == {"hilp", "hilp_plan", "latent_maze_correlation", "latent_shortcuts", "latent_profile",
+                                   "latent_descent"}
+    descent = saved["final"]["latent_descent"]  # where greedy latent descent stalls
+    assert 0.0 <= descent["reach"] <= 1.0 and descent["num_cells"] == saved["final"]["latent_shortcuts"]["num_cells"]
+    assert len(descent["tasks"]) == 5
     assert 0.0 <= saved["final"]["hilp"]["overall"] <= 1.0
     assert -1.0 <= saved["final"]["latent_maze_correlation"]["spearman"] <= 1.0
     shortcuts = saved["final"]["latent_shortcuts"]  # the encoder's most wall-crossing cell pairs

@@ -17,7 +17,7 @@ from torchrl_ebm.agents.base import Agent, OfflineData
 from torchrl_ebm.agents.registry import register_agent
 from torchrl_ebm.devices import module_device
 from torchrl_ebm.errors import OGBenchInputError
-from torchrl_ebm.evaluation import latent_maze_distance_correlation, latent_profile, latent_shortcuts
+from torchrl_ebm.evaluation import latent_descent, latent_maze_distance_correlation, latent_profile, latent_shortcuts
 from torchrl_ebm.modules import HilbertEncoder, make_skill_actor, make_skill_critic, make_skill_value
 from torchrl_ebm.objectives import ForeachSoftUpdate, HilbertRepresentationLoss, sample_unit_skills, SkillPolicyLoss
 from torchrl_ebm.planning import make_hilp_policy, MidpointPlanner
@@ -163,12 +163,20 @@ class HILPAgent(Agent):
         obs = dataset[torch.randperm(len(dataset))[:n]]["observation"]
         return {"latent_maze_correlation": latent_maze_distance_correlation(self.encoder, obs, self.task),
                 "latent_shortcuts": latent_shortcuts(self.encoder, obs, self.task),
-                "latent_profile": latent_profile(self.encoder, obs, self.task)}
+                "latent_profile": latent_profile(self.encoder, obs, self.task),
+                "latent_descent": latent_descent(self.encoder, obs, self.task)}
 
     def figures(self, observations, start, goal, layout, settings) -> dict:
-        from torchrl_ebm.viz import plot_latent_distance_map, plot_latent_profile
+        from torchrl_ebm.viz import plot_latent_descent, plot_latent_distance_map, plot_latent_profile
 
         profile = plot_latent_profile({self.task.name: latent_profile(self.encoder, observations, self.task)},
                                       discount=float(self.config.loss.discount))
-        return {"latent_distance": plot_latent_distance_map(self.encoder, observations, start, layout),
+        figs = {"latent_distance": plot_latent_distance_map(self.encoder, observations, start, layout),
                 "latent_profile": profile}
+        goal_cell = layout.xy_to_ij(goal[:2].cpu().numpy())
+        try:
+            descent = latent_descent(self.encoder, observations, self.task, goal=goal_cell)
+        except OGBenchInputError:  # the figures' states hold none in the goal's cell: no such figure
+            return figs
+        figs["latent_descent"] = plot_latent_descent(descent, layout)
+        return figs

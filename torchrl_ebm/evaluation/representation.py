@@ -10,7 +10,19 @@ from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.modules.hilbert import HilbertEncoder
 from torchrl_ebm.tasks import OGBenchTask, get_task
 
-__all__ = ["latent_maze_distance_correlation", "latent_profile", "latent_shortcuts", "task_start_xys"]
+__all__ = ["descent_ends", "latent_descent", "latent_maze_distance_correlation", "latent_profile", "latent_shortcuts",
+           "task_cells", "task_start_xys"]
+
+
+def task_cells(task: OGBenchTask | str) -> list[tuple[tuple[int, int], tuple[int, int]]]:
+    """``(start cell, goal cell)`` of the task's 5 evaluation tasks."""
+    task = get_task(task)
+    env = task.make_gym_env()
+    try:
+        return [(tuple(map(int, info["init_ij"])), tuple(map(int, info["goal_ij"])))
+                for info in env.unwrapped.task_infos]
+    finally:
+        env.close()
 
 
 def task_start_xys(task: OGBenchTask | str) -> list[tuple[float, float]]:
@@ -180,3 +192,111 @@ def latent_shortcuts(
     return {"reference": "same_maze_distance", "median_latent_per_cell": median, "pairs": pairs, "num_cells": len(cells),
             "cells": [{"cell": list(cells[c]), "median_relative": med, "min_relative": low}
                       for med, low, c in per_cell[: int(top)]]}
+
+
+def descent_ends(latent: np.ndarray, maze: np.ndarray, radius: int = 1) -> np.ndarray:
+    """Where greedy descent of the latent distance to each goal ends, on the graph of maze cells.
+
+    From cell ``c`` toward goal ``g``, one step moves to the cell ``n`` within ``radius`` BFS hops of ``c`` with
+    the smallest ``latent[n, g]``, if that is strictly smaller than ``latent[c, g]``; otherwise descent stops at
+    ``c``. The latent distance falls at every step, so every descent stops, within ``C`` steps.
+
+    Args:
+        latent: ``[C, C]`` latent distances between the cells.
+        maze: ``[C, C]`` BFS hops between the cells (negative: unreachable).
+        radius: how many hops one step may cover (1: a neighbouring cell).
+
+    Returns:
+        ``[C goals, C starts]``: the index of the cell where the descent from each start toward each goal ends
+        (the goal itself where it reaches it).
+
+    Examples:
+        >>> maze = np.abs(np.subtract.outer(np.arange(4), np.arange(4)))  # a corridor 0 - 1 - 2 - 3
+        >>> latent = maze.astype(float); latent[0, 3] = latent[3, 0] = 2.5  # cell 0 looks closer to 3 than 1 does
+        >>> descent_ends(latent, maze)[3].tolist()  # toward goal 3: stuck at 0, from 1 and 2 it arrives
+        [0, 3, 3, 3]
+        >>> descent_ends(latent, maze, radius=2)[3].tolist()
+        [3, 3, 3, 3]
+    """
+    latent, maze = np.asarray(latent, dtype=np.float64), np.asarray(maze)
+    count = latent.shape[0]
+    near = (maze >= 1) & (maze <= int(radius))  # [C, C]: n within reach of c
+    # cand[g, c, n] = latent[n, g] where n is within reach of c
+    cand = np.where(near[None, :, :], latent.T[:, None, :], np.inf)
+    best = cand.argmin(-1)  # [G, C]
+    best_value = np.take_along_axis(cand, best[..., None], -1)[..., 0]
+    here = latent.T  # [G, C]: latent[c, g]
+    succ = np.where(best_value < here, best, np.arange(count)[None, :])
+    succ[np.arange(count), np.arange(count)] = np.arange(count)  # a goal is where its descent ends
+    for _ in range(max(1, int(np.ceil(np.log2(max(count, 2)))) + 1)):  # pointer doubling: 2^k steps each round
+        succ = np.take_along_axis(succ, succ, -1)
+    return succ
+
+
+@torch.no_grad()
+def latent_descent(encoder: HilbertEncoder, observations: torch.Tensor, task: OGBenchTask | str, *,
+                   radius: int = 1, top: int = 10, goal: tuple[int, int] | None = None) -> dict:
+    """How often greedy descent of the latent distance to a goal, cell by cell, reaches the goal: where a local
+    latent planner stalls.
+
+    A planner that steps toward the nearby state closest to the goal in latent space (the energy model's one-step
+    target, HILP's skill toward ``phi(g) - phi(s)``) follows this descent; a cell where no neighbour is closer to
+    the goal than the cell itself is a latent dead end, and from every start that descends into it such a planner
+    stops short. A temporal-distance encoder at its fixed point has no dead end but the goal (every cell has a
+    neighbour one step closer); a search over the whole space (HILP-Plan's midpoints) does not need that.
+    Cells as in :func:`latent_shortcuts` (each free cell's dataset observation nearest its centre; member 0).
+
+    Args:
+        encoder: the Hilbert encoder.
+        observations: ``[N, ob]`` dataset observations (xy in the first two dims).
+        task: gives the maze and its five evaluation tasks.
+
+    Keyword Args:
+        radius: hops one descent step may cover (:func:`descent_ends`).
+        top: how many of the worst goals to list.
+        goal: a goal cell ``(i, j)``: also return, under ``"toward"``, where each cell's descent toward it ends
+            (``{"goal", "cells": [[i, j], ...], "ends": [[i, j], ...]}``; for a figure).
+
+    Returns:
+        ``{"radius", "reach": fraction of (start, goal) cell pairs whose descent reaches the goal, "maze_distance":
+        [d, ...], "reach_by_distance": [...] (per BFS distance), "dead_ends_per_goal": mean number of cells other
+        than the goal where descent toward it stops, "worst_goals": [{"cell", "reach", "dead_ends": [...]}], "tasks":
+        [{"task", "start", "goal", "reached", "stops_at", "stops_hops_from_goal"} | None per evaluation task],
+        "num_cells"}``.
+    """
+    cells, latent, maze = _cell_pairs(encoder, observations, task, "latent_descent")
+    count = len(cells)
+    ends = descent_ends(latent, maze, radius)  # [G, S]
+    valid = maze.T > 0  # [G, S]: distinct, connected pairs
+    reached = (ends == np.arange(count)[:, None]) & valid
+    hops = maze.T[valid]
+    distances = np.unique(hops)
+    by_distance = [float(reached[valid][hops == d].mean()) for d in distances]
+    stopped = np.zeros((count, count), dtype=bool)  # [G, cell]: descent toward g stops at cell (not g)
+    stopped[np.repeat(np.arange(count), count), ends.reshape(-1)] = True
+    stopped[np.arange(count), np.arange(count)] = False
+    per_goal = reached.sum(1) / np.maximum(valid.sum(1), 1)
+    worst = np.argsort(per_goal, kind="stable")[: int(top)]
+    index = {cell: k for k, cell in enumerate(cells)}
+    tasks = []
+    for t, (start, target) in enumerate(task_cells(task), start=1):
+        if start not in index or target not in index:
+            tasks.append(None)
+            continue
+        end = int(ends[index[target], index[start]])
+        tasks.append({"task": t, "start": list(start), "goal": list(target), "reached": end == index[target],
+                      "stops_at": list(cells[end]), "stops_hops_from_goal": int(maze[end, index[target]])})
+    out = {}
+    if goal is not None:
+        goal = tuple(map(int, goal))
+        if goal not in index:
+            raise OGBenchInputError(f"latent_descent: goal cell {goal} is not a free cell with a dataset observation "
+                                    f"of {get_task(task).name}'s maze")
+        out["toward"] = {"goal": list(goal), "cells": [list(c) for c in cells],
+                         "ends": [list(cells[e]) for e in ends[index[goal]]]}
+    return {**out, "radius": int(radius), "reach": float(reached.sum() / max(valid.sum(), 1)),
+            "maze_distance": [int(d) for d in distances], "reach_by_distance": by_distance,
+            "dead_ends_per_goal": float(stopped.sum(1).mean()),
+            "worst_goals": [{"cell": list(cells[g]), "reach": float(per_goal[g]),
+                             "dead_ends": [list(cells[c]) for c in np.flatnonzero(stopped[g])]} for g in worst],
+            "tasks": tasks, "num_cells": count}

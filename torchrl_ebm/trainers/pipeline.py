@@ -215,6 +215,14 @@ def write_report(run_dir: Path, results: dict) -> None:
         lines[-1] += (" Median latent distance between cells d apart in the maze (d: distance; measured on the "
                       "evaluation's dataset states, `figures/latent_profile.png` draws it on the figures' own): "
                       + ", ".join(f"{h}: {profile['median'][hops.index(h)]:.3g}" for h in shown) + ".")
+    descent = results.get("latent_descent")
+    if descent and descent.get("tasks") is not None:  # where a local latent planner stalls
+        stalls = [f"task {t['task']} at {tuple(t['stops_at'])}, {t['stops_hops_from_goal']} cells from its goal"
+                  for t in descent["tasks"] if t and not t["reached"]]
+        lines[-1] += (f" Greedy latent descent from cell to neighbouring cell reaches the goal from "
+                      f"{100 * descent['reach']:.1f}% of the cell pairs ({descent['dead_ends_per_goal']:.1f} dead-end "
+                      f"cells per goal); on the evaluation tasks it "
+                      + (f"stalls on {'; '.join(stalls)}." if stalls else "reaches every goal."))
     turned = [m for m in methods if "turned_over" in ev[m]]
     if turned:  # the ant: how many episodes ended with it on its back (it cannot right itself)
         lines += ["", "Episodes in which the ant turned over (%):", "",

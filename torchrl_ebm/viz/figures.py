@@ -16,7 +16,7 @@ from torch.nn.utils import parametrize  # noqa: E402
 from torchrl_ebm.maze import MazeLayout  # noqa: E402
 from torchrl_ebm.viz.maze_plot import draw_maze  # noqa: E402
 
-__all__ = ["plot_energy_landscape", "plot_latent_plan", "plot_latent_distance_map", "plot_latent_profile",
+__all__ = ["plot_energy_landscape", "plot_latent_plan", "plot_latent_descent", "plot_latent_distance_map", "plot_latent_profile",
            "plot_learning_curves", "plot_rollouts", "save_figure"]
 
 
@@ -112,6 +112,37 @@ def plot_latent_distance_map(encoder, observations: torch.Tensor, reference: tor
         ax.set_title(name)
         ax.legend(loc="lower right", fontsize=7)
     fig.suptitle(title or f"Spearman correlation {rho:.3f}")
+    return fig
+
+
+def plot_latent_descent(descent: dict, layout: MazeLayout, *, title: str = ""):
+    """Where greedy latent descent toward one goal stalls: each free cell green if its descent reaches the goal,
+    red if it stops short; the dead ends where descents stop are crossed, the goal starred.
+
+    ``descent``: :func:`~torchrl_ebm.evaluation.latent_descent`'s output with its ``toward`` entry (its ``goal=``).
+    """
+    from matplotlib.patches import Rectangle
+
+    toward = descent["toward"]
+    goal, u = tuple(toward["goal"]), layout.maze_unit
+    fig, ax = plt.subplots(figsize=(7.5, 5.6), layout="constrained")
+    draw_maze(ax, layout)
+    dead = set()
+    for cell, end in zip(toward["cells"], toward["ends"]):
+        x, y = layout.ij_to_xy(cell)
+        ok = tuple(end) == goal
+        ax.add_patch(Rectangle((x - u / 2, y - u / 2), u, u, facecolor="tab:green" if ok else "tab:red",
+                               alpha=0.35, edgecolor="none", zorder=1))
+        if not ok:
+            dead.add(tuple(end))
+    for cell in sorted(dead):
+        ax.scatter(*layout.ij_to_xy(cell), marker="X", s=120, c="black", zorder=3)
+    ax.scatter(*layout.ij_to_xy(goal), marker="*", s=300, c="gold", edgecolors="black", zorder=4, label="goal")
+    reach = np.mean([tuple(e) == goal for c, e in zip(toward["cells"], toward["ends"]) if tuple(c) != goal])
+    ax.scatter([], [], marker="X", c="black", label="dead end (descent stops)")
+    ax.legend(loc="lower right", fontsize=7)
+    ax.set_title(title or f"greedy latent descent toward {goal}: {100 * reach:.0f}% of cells arrive (green); "
+                          f"all goals: {100 * descent['reach']:.0f}%", fontsize=9)
     return fig
 
 

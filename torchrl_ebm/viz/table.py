@@ -82,6 +82,21 @@ def shortcuts(paths: list[str], size: str | None = None) -> dict[str, dict[int, 
     return dict(out)
 
 
+def descents(paths: list[str], size: str | None = None) -> dict[str, dict[int, float]]:
+    """``{task: {seed: reach}}``: the fraction of cell pairs from which greedy descent of each HILP encoder's
+    latent distance reaches the goal (:func:`~torchrl_ebm.evaluation.latent_descent`, measured at the end of
+    HILP's training), from HILP runs' results.json and pipeline summaries; runs older than that measurement have
+    none. Last file wins per task and seed, as in :func:`representation`."""
+    out: dict[str, dict[int, float]] = defaultdict(dict)
+    for path, res in _runs(paths, size):
+        found = res.get("latent_descent")
+        if found is None and res.get("agent") == "hilp":
+            found = (res.get("final") or {}).get("latent_descent")
+        if found and "reach" in found and "seed" in res:
+            out[get_task(res["task"]).name][int(res["seed"])] = float(found["reach"])
+    return dict(out)
+
+
 def profiles(paths: list[str], size: str | None = None) -> dict[str, dict[int, dict]]:
     """``{task: {seed: profile}}``: each HILP encoder's latent distance by maze distance
     (:func:`~torchrl_ebm.evaluation.latent_profile`, measured at the end of HILP's training), from HILP runs'
@@ -126,12 +141,13 @@ def plot_profiles(prof: dict[str, dict[int, dict]]):
 
 
 def representation_lines(rho: dict[str, dict[int, float]], cells: dict, names: dict[str, str],
-                         shortcut: dict[str, dict[int, float]] | None = None) -> list[str]:
-    """The markdown table of :func:`representation` beside HILP's and the energy planner's success, and
-    (last column) :func:`shortcuts`'s most wall-crossing pair."""
+                         shortcut: dict[str, dict[int, float]] | None = None,
+                         descent: dict[str, dict[int, float]] | None = None) -> list[str]:
+    """The markdown table of :func:`representation` beside HILP's and the energy planner's success, then
+    :func:`shortcuts`'s most wall-crossing pair and :func:`descents`'s greedy-descent reach."""
     if not rho:
         return []
-    shortcut = shortcut or {}
+    shortcut, descent = shortcut or {}, descent or {}
     shown = [m for m in ("hilp", "hilp_plan", "ebm") if m in names]
 
     def fmt(c):
@@ -139,22 +155,28 @@ def representation_lines(rho: dict[str, dict[int, float]], cells: dict, names: d
 
     lines = ["## Latent geometry: HILP's latent distances against maze distances", "",
              "| dataset | Spearman (latent vs shortest-path distance) | " +
-             " | ".join(f"{names[m]} success" for m in shown) + " | most wall-crossing pair (x median) |",
-             "|---" * (3 + len(shown)) + "|"]
+             " | ".join(f"{names[m]} success" for m in shown) + " | most wall-crossing pair (x median) | "
+             "greedy latent descent reaches (% of cell pairs) |",
+             "|---" * (4 + len(shown)) + "|"]
     ogbench = sorted((t for t in rho if get_task(t).source == "ogbench"), key=_task_order)
     for t in ogbench + sorted((t for t in rho if t not in ogbench), key=_task_order):  # others below, marked
         v = np.array(list(rho[t].values()))
         label = t if t in ogbench else f"{t} ({get_task(t).source}, not OGBench)"
         w = np.array(list(shortcut.get(t, {}).values()))
         worst = f"{w.mean():.2f} ± {w.std():.2f} ({len(w)})" if len(w) else "–"
+        r = 100 * np.array(list(descent.get(t, {}).values()))
+        reach = f"{r.mean():.1f} ± {r.std():.1f} ({len(r)})" if len(r) else "–"
         lines.append(f"| {label} | {v.mean():.3f} ± {v.std():.3f} ({len(v)}) | " +
-                     " | ".join(fmt(cells.get((t, m))) for m in shown) + f" | {worst} |")
+                     " | ".join(fmt(cells.get((t, m))) for m in shown) + f" | {worst} | {reach} |")
     lines += ["", "Spearman rank correlation between the latent distance of the HILP encoder and the BFS "
               "distance in the maze between dataset states (1: the latent space orders state pairs exactly as "
               "the maze does), mean ± std over the encoders' seeds (number of seeds). The last column: the cell "
               "pair with the shortest latent distance for its maze distance, over the median of the pairs as far apart "
               "in the maze (`latent_shortcuts`; 1: no pair is closer in latent space than its maze distance says, "
-              "near 0: the latent space cuts through a wall there; '–' for runs before that measurement)."]
+              "near 0: the latent space cuts through a wall there; '–' for runs before that measurement). Greedy latent "
+              "descent: from each free cell, step to the neighbouring cell closest to the goal in latent space while "
+              "that gets closer; the share of (start, goal) cell pairs where that arrives (`latent_descent`; 100: no "
+              "dead end a local latent planner can stall in; '–' for runs before that measurement)."]
     return lines
 
 
@@ -310,7 +332,7 @@ def summarise(table: dict, names: dict[str, str]) -> tuple[list[str], list[str],
 
 def write_table(out: Path, tasks, methods, cells, published: dict, names: dict[str, str],
                 budget: dict[str, list[str]] | None = None, rho: dict | None = None,
-                shortcut: dict | None = None) -> None:
+                shortcut: dict | None = None, descent: dict | None = None) -> None:
     pub_methods = sorted({m for t in tasks for m in published.get(t, {})})
     header = ["dataset"] + [f"{names[m]} (ours)" for m in methods] + [f"{m} (published)" for m in pub_methods]
     # tasks outside OGBench (gymnasium-robotics mazes) get rows below the average, which is OGBench's alone
@@ -342,7 +364,7 @@ def write_table(out: Path, tasks, methods, cells, published: dict, names: dict[s
         md += ["", "Budgets of the measured columns:", ""]
         md += [f"- {names[m]}: " + "; ".join(budget[m]) for m in methods if m in budget]
     if rho:
-        md += ["", *representation_lines(rho, cells, names, shortcut)]
+        md += ["", *representation_lines(rho, cells, names, shortcut, descent)]
     atomic_write_text(out / "table.md", "\n".join(md))
     with open(out / "table.csv", "w", newline="") as f:
         csv.writer(f).writerows([header] + rows)
@@ -473,7 +495,7 @@ def build_table(run_globs: list[str], out: str | Path, size: str | None = None, 
     rho = representation(paths, size)
     ogbench_rho = {t: v for t, v in rho.items() if get_task(t).source == "ogbench"}
     write_table(out, tasks, methods, cells, published or {}, names, budgets(paths, size, names=names), rho,
-                shortcuts(paths, size))
+                shortcuts(paths, size), descents(paths, size))
     write_costs(out, costs(paths, size))
     ogbench_tasks = [t for t in tasks if get_task(t).source == "ogbench"]  # the plots are OGBench's figures
     plotted = [m for m in methods if any((t, m) in cells for t in ogbench_tasks)]
