@@ -127,6 +127,18 @@ def test_evaluate_checkpoint(small_navigate, cfg, compose_cfg, data_dir, tmp_pat
                                                        f"data.data_dir={data_dir}", f"data.cache_dir={tmp_path / 'cache'}"]))
     assert set(out["per_task"]) == {f"pair{k}" for k in range(1, 11)} and out["output"].endswith("eval_hilp_validation.json")
     assert out["pairs"][0]["like"] == "task1"
+    # the encoder's measurements alone (no rollouts), as the training's final evaluation takes them
+    out = evaluate_checkpoint(compose_cfg("evaluate", [f"checkpoint={model}", "extras=true", "episodes_per_task=0",
+                                                       f"output={tmp_path / 'geometry.json'}", f"data.data_dir={data_dir}",
+                                                       f"data.cache_dir={tmp_path / 'cache'}"]))
+    trained = json.loads((tmp_path / "run" / "results.json").read_text())["final"]
+    assert "per_task" not in out and set(out["extras"]) == {"latent_maze_correlation", "latent_shortcuts",
+                                                             "latent_profile", "latent_descent"}
+    assert set(out["extras"]["latent_descent"]) == set(trained["latent_descent"])  # (another draw of states)
+    assert 0.0 <= out["extras"]["latent_descent"]["reach"] <= 1.0
+    with pytest.raises(OGBenchInputError, match="episodes_per_task must be >= 1"):  # no rollouts without extras
+        evaluate_checkpoint(compose_cfg("evaluate", [f"checkpoint={model}", "episodes_per_task=0",
+                                                     f"data.data_dir={data_dir}", f"data.cache_dir={tmp_path / 'cache'}"]))
     with pytest.raises(OGBenchInputError, match="pairs must be"):
         evaluate_checkpoint(compose_cfg("evaluate", [f"checkpoint={model}", "pairs=test", *common]))
     with pytest.raises(OGBenchInputError, match="not a free cell"):

@@ -29,7 +29,10 @@ def evaluate_checkpoint(cfg: DictConfig) -> dict:
     (:func:`~torchrl_ebm.evaluation.goal_pose.with_goal_pose`),
     and writes ``eval_<policy>[_validation][_goal-<pose>].json`` next to the checkpoint (or to ``cfg.output``), with
     ``cfg.record_paths`` (default 10) also the first episodes of each task drawn over the maze, the same
-    path with ``.png`` (:func:`~torchrl_ebm.viz.plot_rollouts`)."""
+    path with ``.png`` (:func:`~torchrl_ebm.viz.plot_rollouts`). With ``cfg.extras``, also the agent's
+    :meth:`~torchrl_ebm.agents.Agent.evaluation_extras` (HILP: Spearman, shortcuts, profile, descent; their
+    dataset states drawn with ``cfg.seed``, so not the training's draw) under ``"extras"``; with ``extras`` and
+    ``episodes_per_task=0``, those alone, without rollouts."""
     device = resolve_device(cfg.device)
     overrides = OmegaConf.from_dotlist(list(cfg.agent_overrides)) if cfg.agent_overrides else None
     agent = load_agent(cfg.checkpoint, device=device, config_overrides=overrides)
@@ -50,11 +53,19 @@ def evaluate_checkpoint(cfg: DictConfig) -> dict:
             raise OGBenchInputError("pairs=validation replaces init_ij / goal_ij: give one or the other")
         cells = {"pairs": validation_pairs(task.maze)}
     record = cfg.get("record_paths", 0) or 0
-    result = evaluate_goal_policy(policy, task, episodes_per_task=cfg.episodes_per_task, seed=cfg.seed,
-                                  max_episode_steps=cfg.max_episode_steps, record_paths=record, **cells)
+    extras = bool(cfg.get("extras", False))
+    if cfg.episodes_per_task == 0 and extras:  # the model's measurements alone (e.g. an encoder's geometry)
+        result = {}
+    else:
+        result = evaluate_goal_policy(policy, task, episodes_per_task=cfg.episodes_per_task, seed=cfg.seed,
+                                      max_episode_steps=cfg.max_episode_steps, record_paths=record, **cells)
     paths = result.pop("paths", None)
     out = {"task": task.name, "agent": agent.name, "policy": policy_name, "checkpoint": str(cfg.checkpoint),
            "checkpoint_step": agent.step, **cells, **result, "config": OmegaConf.to_container(cfg, resolve=True)}
+    if extras:  # what the training's final evaluation adds (HILP: the latent geometry), on a draw seeded here
+        with torch.random.fork_rng():
+            torch.manual_seed(cfg.seed)
+            out["extras"] = agent.evaluation_extras(data, seed=cfg.seed)
     suffix = "_validation" if pairs == "validation" else ""
     if goal_pose not in (None, "env"):
         suffix += f"_goal-{goal_pose}"
