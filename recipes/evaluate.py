@@ -17,7 +17,10 @@ from torchrl_ebm.trainers.evaluation import evaluate_checkpoint
 def main(cfg: DictConfig) -> None:
     set_threads(cfg.threads)
     out = evaluate_checkpoint(cfg)
-    print(json.dumps({"per_task": out["per_task"], "overall": out["overall"], "output": out["output"]}, indent=2))
+    shown = {k: out[k] for k in ("per_task", "overall") if k in out}  # (none with extras and no episodes)
+    if "extras" in out:
+        shown["extras"] = sorted(out["extras"])
+    print(json.dumps({**shown, "output": out["output"]}, indent=2))
 
 
 if __name__ == "__main__":

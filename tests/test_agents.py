@@ -112,6 +112,9 @@ def test_a_new_agent_is_one_file_and_one_config(small_navigate, data_dir, tmp_pa
                  f"output={tmp_path / 'eval.json'}", cwd=tmp_path)
     saved = json.loads((tmp_path / "eval.json").read_text())
     assert saved["agent"] == "toy" and saved["policy"] == "toy" and '"overall"' in out
+    out = recipe("evaluate.py", f"checkpoint={run / 'toy_model.pt'}", "extras=true", "episodes_per_task=0",
+                 f"output={tmp_path / 'extras.json'}", cwd=tmp_path)  # its measurements alone: none for this agent
+    assert json.loads(out)["extras"] == [] and json.loads((tmp_path / "extras.json").read_text())["extras"] == {}
     # and several seeds in one vmapped run, through the same trainer
     recipe("train.py", "agent=toy", f"hydra.searchpath=[file://{config_dir}]", "size=tiny", "train.steps=5",
            "train.val_interval=0", "eval.episodes_per_task=1", "eval.max_episode_steps=5", "seeds=[0,1]",
