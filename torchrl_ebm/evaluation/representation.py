@@ -212,7 +212,7 @@ def descent_ends(latent: np.ndarray, maze: np.ndarray, radius: int = 1) -> np.nd
 
     Examples:
         >>> maze = np.abs(np.subtract.outer(np.arange(4), np.arange(4)))  # a corridor 0 - 1 - 2 - 3
-        >>> latent = maze.astype(float); latent[0, 3] = latent[3, 0] = 2.5  # cell 0 looks closer to 3 than 1 does
+        >>> latent = maze.astype(float); latent[0, 3] = latent[3, 0] = 1.5  # cell 0 looks closer to 3 than 1 does
         >>> descent_ends(latent, maze)[3].tolist()  # toward goal 3: stuck at 0, from 1 and 2 it arrives
         [0, 3, 3, 3]
         >>> descent_ends(latent, maze, radius=2)[3].tolist()
