@@ -102,19 +102,19 @@ class HILPAgent(Agent):
         self.skill_loss = SkillPolicyLoss(self.actor, critic, value, self.encoder, expectile=lc.skill_expectile,
                                           temperature=lc.awr_temperature, max_weight=lc.awr_max_weight,
                                           discount=lc.skill_discount, skills="from_batch")
-        skill_tau = lc.tau if lc.get("skill_tau") is None else lc.skill_tau
-        for name, rate in (("tau", lc.tau), ("skill_tau", skill_tau)):
+        self._skill_tau = float(lc.tau if lc.get("skill_tau") is None else lc.skill_tau)
+        for name, rate in (("tau", lc.tau), ("skill_tau", self._skill_tau)):
             if not 0.0 < float(rate) <= 1.0:
                 raise OGBenchInputError(f"agent.loss.{name}={rate}: a Polyak rate must be in (0, 1]")
         self.target_updaters = [ForeachSoftUpdate(self.hilbert_loss, tau=lc.tau),
-                                ForeachSoftUpdate(self.skill_loss, tau=skill_tau)]
+                                ForeachSoftUpdate(self.skill_loss, tau=self._skill_tau)]
 
     @property
     def soft_update_tau(self) -> float | None:
         """One rate for a seed stack's targets: refused when ``loss.skill_tau`` differs from ``loss.tau``
         (a stack steps every target tensor at one rate)."""
         lc = self.config.loss
-        if lc.get("skill_tau") is not None and float(lc.skill_tau) != float(lc.tau):
+        if self._skill_tau != float(lc.tau):
             raise OGBenchInputError(
                 f"agent.loss.skill_tau={lc.skill_tau} differs from agent.loss.tau={lc.tau}: a seed stack "
                 f"(seeds=[...]) steps every target network at one rate; train the seeds one at a time (seed=<s>)")

@@ -14,26 +14,23 @@ __all__ = ["descent_ends", "latent_descent", "latent_maze_distance_correlation",
            "task_cells", "task_start_xys"]
 
 
-def task_cells(task: OGBenchTask | str) -> list[tuple[tuple[int, int], tuple[int, int]]]:
-    """``(start cell, goal cell)`` of the task's 5 evaluation tasks."""
-    task = get_task(task)
-    env = task.make_gym_env()
+def _read_task_infos(task: OGBenchTask | str, read) -> list:
+    """``read(env.unwrapped, info)`` for each of the task's 5 evaluation tasks (OGBench's ``task_infos``)."""
+    env = get_task(task).make_gym_env()
     try:
-        return [(tuple(map(int, info["init_ij"])), tuple(map(int, info["goal_ij"])))
-                for info in env.unwrapped.task_infos]
+        return [read(env.unwrapped, info) for info in env.unwrapped.task_infos]
     finally:
         env.close()
+
+
+def task_cells(task: OGBenchTask | str) -> list[tuple[tuple[int, int], tuple[int, int]]]:
+    """``(start cell, goal cell)`` of the task's 5 evaluation tasks."""
+    return _read_task_infos(task, lambda _, info: (tuple(map(int, info["init_ij"])), tuple(map(int, info["goal_ij"]))))
 
 
 def task_start_xys(task: OGBenchTask | str) -> list[tuple[float, float]]:
     """Centres of the start cells of the task's 5 evaluation tasks."""
-    task = get_task(task)
-    env = task.make_gym_env()
-    try:
-        base = env.unwrapped
-        return [tuple(map(float, base.ij_to_xy(info["init_ij"]))) for info in base.task_infos]
-    finally:
-        env.close()
+    return _read_task_infos(task, lambda base, info: tuple(map(float, base.ij_to_xy(info["init_ij"]))))
 
 
 @torch.no_grad()

@@ -19,7 +19,7 @@ from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.tasks import get_task
 from torchrl_ebm.trainers.offline import model_file, train
 from torchrl_ebm.trainers.publish import (check_published, code_version, config_differences, copy_published,
-                                         fill_added_fields, read_json)
+                                         fill_added_fields, read_json, shown_differences)
 
 __all__ = ["run_pipeline", "agent_chain", "pipeline_chain", "write_report", "task_stage_defaults", "stage_overrides"]
 
@@ -141,7 +141,7 @@ def _check_finished_stage(stage_dir: Path, stage_cfg: DictConfig) -> None:
         if diff:
             raise OGBenchInputError(
                 f"{stage_dir} holds a finished stage trained with a different config than this run's (saved != "
-                f"now: {'; '.join(diff[:5])}{'; ...' if len(diff) > 5 else ''}); use another run folder "
+                f"now: {shown_differences(diff)}); use another run folder "
                 f"(hydra.run.dir=...) or delete {stage_dir}")
     for field, req in json.loads((stage_dir / "results.json").read_text()).get("requires", {}).items():
         if not Path(req["path"]).is_file() or file_digest(req["path"]) != req["sha256"]:

@@ -16,7 +16,7 @@ from pathlib import Path
 from torchrl_ebm.checkpoint import atomic_copy
 from torchrl_ebm.errors import OGBenchInputError
 
-__all__ = ["comparable_config", "config_differences", "fill_added_fields", "check_published", "copy_published",
+__all__ = ["comparable_config", "config_differences", "fill_added_fields", "shown_differences", "check_published", "copy_published",
            "read_json", "code_version"]
 
 # fields that do not change a run's results: where its files are, how many threads it used, how it logs,
@@ -93,6 +93,11 @@ def fill_added_fields(recorded, now):
     return out
 
 
+def shown_differences(diff: list[str], most: int = 5) -> str:
+    """The first ``most`` of :func:`config_differences`'s lines, for an error message."""
+    return "; ".join(diff[:most]) + (f"; and {len(diff) - most} more" if len(diff) > most else "")
+
+
 def check_published(path: Path, now: dict, recorded: dict, requires: tuple[str, ...] = ()) -> None:
     """Raises :class:`~torchrl_ebm.errors.OGBenchInputError` when the run published at ``path`` was
     trained with other settings than ``now`` (both compared by :func:`comparable_config`; a field that
@@ -100,7 +105,7 @@ def check_published(path: Path, now: dict, recorded: dict, requires: tuple[str, 
     diff = config_differences(comparable_config(fill_added_fields(recorded, now), requires),
                               comparable_config(now, requires))
     if diff:
-        shown = "; ".join(diff[:5]) + (f"; and {len(diff) - 5} more" if len(diff) > 5 else "")
+        shown = shown_differences(diff)
         raise OGBenchInputError(
             f"{path} holds a published run of this task and seed trained with other settings (published != now: "
             f"{shown}; '(absent)': a field the published run's code did not have); run with the published "
