@@ -10,7 +10,8 @@ import pytest
 from torchrl_ebm.allocator import ALLOCATOR_ENV_VAR, enable_keep_freed_memory, keep_freed_memory
 
 # A training step's pattern: the same 1.5 MB buffers allocated, written and freed every step (HILP's target
-# encoder at the cpu size: [2, 768, 256] float32). Counts the page faults of 50 such steps after 5 warm-up ones.
+# encoder at the cpu size: [2, 768, 256] float32, 384 pages). Counts the page faults of 50 such steps after 5
+# warm-up ones.
 _PROBE = """
 import json, resource
 import torchrl_ebm
@@ -52,7 +53,9 @@ def test_freed_buffers_are_reused_not_faulted_in_again():
     on, off = _probe("auto"), _probe("0")
     assert on["status"]["active"] is True and on["status"]["mmap_threshold"] == 64 << 20
     assert off["status"]["active"] is False and off["status"]["mmap_threshold"] is None
-    # glibc's defaults: the freed top of the heap is handed back and faulted in again (~100 faults per step
-    # here, 5152 in 50 steps on the machine this was written on); kept: the warm-up steps' memory is reused
-    assert off["faults"] > 1000, off
-    assert on["faults"] < 200, on
+    # Kept: the warm-up steps' memory is reused; a stray allocation may split the heap once, so one buffer
+    # faulted in again (384 pages, seen once in CI) is allowed, faulting every step is not. glibc's defaults
+    # hand the freed top of the heap back and fault it in again on most runs (5,159-7,360 faults in 50 steps
+    # here) but not all (0 on one run in six, when its dynamic mmap threshold settles in time), so the
+    # default's count is not asserted.
+    assert on["faults"] <= 2 * 384, on
