@@ -106,3 +106,58 @@ def test_the_documented_toy_agent_is_the_one_the_tests_train():
     code = doc.split("```python\n")[1].split("```")[0]
     tested = (ROOT / "tests" / "test_agents.py").read_text().split("TOY_AGENT = '''")[1].split("'''")[0]
     assert code.strip() == tested.split('one file."""\n', 1)[1].strip()
+
+
+_CONFIG_PAGE = ROOT / "docs" / "config.md"
+
+
+def _config_sections() -> dict[str, str]:
+    """docs/config.md's ``## `<file>` `` sections by file name."""
+    text = _CONFIG_PAGE.read_text()
+    heads = [(m.group(1), m.start()) for m in re.finditer(r"^## `([^`]+)`", text, re.MULTILINE)]
+    return {name: text[start:(heads[i + 1][1] if i + 1 < len(heads) else len(text))]
+            for i, (name, start) in enumerate(heads)}
+
+
+def _leaf_fields(config: dict, prefix: str = ""):
+    for key, value in config.items():
+        if isinstance(value, dict) and value:
+            yield from _leaf_fields(value, f"{prefix}{key}.")
+        else:
+            yield prefix + key
+
+
+def _named(section: str, field: str, root: str = "") -> bool:
+    """Whether a table row or text names ``field`` or a group above it (`` `a.b` ``, `` `a.b.*` ``, `` `a.b`, ...``)."""
+    parts = field.split(".")
+    return any(re.search("`" + re.escape(root + ".".join(parts[:i])) + r"(`|\.\*`|,)", section)
+               for i in range(1, len(parts) + 1))
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in (ROOT / "recipes" / "config").glob("*.yaml")
+                                        if p.stem != "published_ogbench"))
+def test_every_recipe_config_field_is_documented(name):
+    """docs/config.md promises every field of every recipe config: each one (or its group) is named in the
+    file's section (published_ogbench.yaml is data, the table's published columns, not a recipe config)."""
+    import yaml
+
+    sections = _config_sections()
+    assert f"{name}.yaml" in sections, f"docs/config.md has no section for recipes/config/{name}.yaml"
+    config = {k: v for k, v in yaml.safe_load((ROOT / "recipes" / "config" / f"{name}.yaml").read_text()).items()
+              if k not in ("defaults", "hydra")}
+    missing = [f for f in _leaf_fields(config) if not _named(sections[f"{name}.yaml"], f)]
+    assert not missing, f"docs/config.md's {name}.yaml section does not name {missing}"
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in (ROOT / "recipes" / "config" / "agent").glob("*.yaml")))
+def test_every_agent_field_is_documented(name):
+    """Each agent's ``default_config()`` fields are named in its docs/config.md section (``agent.<field>``);
+    ``ebm_paper`` documents its changed defaults and refers to ``ebm``'s section for the rest."""
+    from torchrl_ebm.agents import get_agent
+
+    sections = _config_sections()
+    assert f"agent/{name}.yaml" in sections, f"docs/config.md has no section for recipes/config/agent/{name}.yaml"
+    text = sections[f"agent/{name}.yaml"] + (sections["agent/ebm.yaml"] if name == "ebm_paper" else "")
+    fields = [f for f in _leaf_fields(get_agent(name).default_config()) if f != "name"]
+    missing = [f for f in fields if not _named(text, f, root="agent.")]
+    assert not missing, f"docs/config.md's agent/{name}.yaml section does not name agent.{missing}"

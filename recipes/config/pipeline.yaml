@@ -34,7 +34,7 @@ publish_dir: null         # a folder of committed results (e.g. results/pipeline
 data_seed: 0              # seed of a generated dataset (a property of the task, not of the run's seed)
 episodes_per_task: null   # every stage's eval.episodes_per_task (null: train.yaml's 20); the results table's runs: 50
 # Per-stage train.yaml overrides, applied after the run's task/seed/size: the pipeline's own defaults
-# (HILP trains size.pipeline_hilp_steps, cpu: 30k, to fit the 45-minute budget), then yours, which win:
+# (HILP trains size.pipeline_hilp_steps, cpu: 30k: about an hour for the medium maze on 2 cores), then yours, which win:
 stage_defaults:             # (HILP-Plan, HILP's midpoint planner, is evaluated beside HILP)
   hilp: ["train.steps=${size.pipeline_hilp_steps}", "agent.eval.planning=true"]
 # The budget per task family (after stage_defaults, before overrides; every matching entry applies,

@@ -1,4 +1,4 @@
-# Fits a 2-core CPU: well under an hour for pointmaze-medium-navigate.
+# Fits a 2-core CPU: about an hour for pointmaze-medium-navigate's main job (README).
 name: cpu
 hidden: [256, 256, 256]
 batch_size: 256
