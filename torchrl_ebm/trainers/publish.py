@@ -16,8 +16,8 @@ from pathlib import Path
 from torchrl_ebm.checkpoint import atomic_copy
 from torchrl_ebm.errors import OGBenchInputError
 
-__all__ = ["comparable_config", "config_differences", "fill_added_fields", "shown_differences", "check_published", "copy_published",
-           "read_json", "code_version"]
+__all__ = ["comparable_config", "config_differences", "fill_added_fields", "shown_differences", "check_published",
+           "copy_published", "read_json", "code_version"]
 
 # fields that do not change a run's results: where its files are, how many threads it used, how it logs,
 # validates (under a forked RNG) and checkpoints, whether it resumed, whether it was one run or a seed of a
