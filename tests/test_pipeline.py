@@ -295,13 +295,15 @@ def test_antmaze_pipeline_runs_end_to_end_with_an_expert_file(tmp_path, compose_
 
 
 def test_task_defaults_apply_per_task_family_and_size(compose_cfg):
-    """The pipeline's per-task budget: antmaze's and the large / giant pointmazes' HILP trains size.steps at
-    the cpu size, pointmaze-medium's the pipeline default; the run's own overrides still win; a malformed entry is refused by name."""
+    """The pipeline's per-task budget: antmaze's and the large pointmazes' HILP trains size.steps at the cpu
+    size, the giant pointmazes' 100k, pointmaze-medium's the pipeline default; the run's own overrides still win; a malformed entry is refused by name."""
     ant = compose_cfg("pipeline", ["task=antmaze-medium-navigate"])
     assert task_stage_defaults(ant, "hilp") == ["train.steps=50000"] and task_stage_defaults(ant, "ebm") == []
     assert task_stage_defaults(compose_cfg("pipeline", []), "hilp") == []  # medium: the pipeline's 30k
-    for task in ("pointmaze-large-navigate", "pointmaze-giant-stitch"):  # chosen on large's validation pairs
-        assert task_stage_defaults(compose_cfg("pipeline", [f"task={task}"]), "hilp") == ["train.steps=50000"]
+    large = compose_cfg("pipeline", ["task=pointmaze-large-navigate"])  # chosen on large's validation pairs
+    assert task_stage_defaults(large, "hilp") == ["train.steps=50000"]
+    giant = compose_cfg("pipeline", ["task=pointmaze-giant-stitch"])  # then giant's: 100k (the later entry wins)
+    assert task_stage_defaults(giant, "hilp") == ["train.steps=50000", "train.steps=100000"]
     assert task_stage_defaults(compose_cfg("pipeline", ["task=antmaze-medium-navigate", "size=paper"]), "hilp") == []
     cfg = compose_cfg("pipeline", ["task=pointmaze-giant-stitch"])
     cfg.task_defaults = [{"tasks": ["pointmaze-giant-*"], "stages": {"hilp": ["train.steps=1", "agent.x=1"]}},

@@ -51,6 +51,13 @@ task_defaults:
     sizes: [cpu]
     stages:
       hilp: ["train.steps=${size.steps}"]
+  # the giant pointmazes: HILP trains twice that, 100k steps (about 105 min of the HILP stage at 1 thread).
+  # Chosen on giant-navigate's validation pairs (seed 0; docs/results.md "Budgets per maze size"): 50k -> 100k
+  # steps raised the latent/maze Spearman 0.905 -> 0.972, the energy planner 52.5 -> 60.0% and HILP-Plan 20.5 -> 42.0%
+  - tasks: ["pointmaze-giant-*"]
+    sizes: [cpu]
+    stages:
+      hilp: ["train.steps=100000"]
 overrides:
   hilp: []                # e.g. "train.steps=50000"
   ebm: []                 # e.g. "agent.target_offset=5"
