@@ -302,8 +302,8 @@ def test_task_defaults_apply_per_task_family_and_size(compose_cfg):
     assert task_stage_defaults(compose_cfg("pipeline", []), "hilp") == []  # medium: the pipeline's 30k
     large = compose_cfg("pipeline", ["task=pointmaze-large-navigate"])  # chosen on large's validation pairs
     assert task_stage_defaults(large, "hilp") == ["train.steps=50000"]
-    giant = compose_cfg("pipeline", ["task=pointmaze-giant-stitch"])  # then giant's: 100k (the later entry wins)
-    assert task_stage_defaults(giant, "hilp") == ["train.steps=50000", "train.steps=100000"]
+    giant = compose_cfg("pipeline", ["task=pointmaze-giant-stitch"])  # chosen on giant's validation pairs
+    assert task_stage_defaults(giant, "hilp") == ["train.steps=100000"]
     assert task_stage_defaults(compose_cfg("pipeline", ["task=antmaze-medium-navigate", "size=paper"]), "hilp") == []
     cfg = compose_cfg("pipeline", ["task=pointmaze-giant-stitch"])
     cfg.task_defaults = [{"tasks": ["pointmaze-giant-*"], "stages": {"hilp": ["train.steps=1", "agent.x=1"]}},

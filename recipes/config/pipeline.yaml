@@ -44,16 +44,16 @@ task_defaults:
     sizes: [cpu]
     stages:
       hilp: ["train.steps=${size.steps}"]
-  # the large and giant pointmazes: HILP trains the cpu size's full 50k steps. Chosen on large-navigate's
+  # the large pointmazes: HILP trains the cpu size's full 50k steps. Chosen on large-navigate's
   # validation pairs (seed 0; docs/results.md "Budgets per maze size"): 30k -> 50k steps raised the latent/maze
   # Spearman 0.848 -> 0.943 and the energy planner 93.0 -> 100.0% (HILP-Plan 65.5 -> 87.0%, HILP 0 -> 30%)
-  - tasks: ["pointmaze-large-*", "pointmaze-giant-*"]
+  - tasks: ["pointmaze-large-*"]
     sizes: [cpu]
     stages:
       hilp: ["train.steps=${size.steps}"]
   # the giant pointmazes: HILP trains twice that, 100k steps (about 105 min of the HILP stage at 1 thread).
-  # Chosen on giant-navigate's validation pairs (seed 0; docs/results.md "Budgets per maze size"): 50k -> 100k
-  # steps raised the latent/maze Spearman 0.905 -> 0.972, the energy planner 52.5 -> 60.0% and HILP-Plan 20.5 -> 42.0%
+  # Chosen on giant-navigate's validation pairs (seed 0; same section): large's 50k -> 100k steps raised the
+  # latent/maze Spearman 0.905 -> 0.972, the energy planner 52.5 -> 60.0% and HILP-Plan 20.5 -> 42.0%
   - tasks: ["pointmaze-giant-*"]
     sizes: [cpu]
     stages:
