@@ -296,7 +296,8 @@ def test_antmaze_pipeline_runs_end_to_end_with_an_expert_file(tmp_path, compose_
 
 def test_task_defaults_apply_per_task_family_and_size(compose_cfg):
     """The pipeline's per-task budget: antmaze's and the large pointmazes' HILP trains size.steps at the cpu
-    size, the giant pointmazes' 100k, pointmaze-medium's the pipeline default; the run's own overrides still win; a malformed entry is refused by name."""
+    size, the giant pointmazes' 100k, pointmaze-medium's the pipeline default; the run's own overrides still
+    win; a malformed entry is refused by name."""
     ant = compose_cfg("pipeline", ["task=antmaze-medium-navigate"])
     assert task_stage_defaults(ant, "hilp") == ["train.steps=50000"] and task_stage_defaults(ant, "ebm") == []
     assert task_stage_defaults(compose_cfg("pipeline", []), "hilp") == []  # medium: the pipeline's 30k
