@@ -103,6 +103,12 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
     again = run_pipeline(cfg, run, compose_stage=compose_train, progress=False)
     assert (run / "ebm" / "ebm_model.pt").stat().st_mtime_ns == mtime
     assert again["wall_seconds"]["hilp"] < 1.0 and again["wall_seconds"]["ebm"] < 1.0 and again["wall_seconds"]["ebm_paper"] < 1.0
+    # ... and says so, keeping each stage's own training time (what a reader of the summary needs)
+    assert saved["reused_stages"] == [] and again["reused_stages"] == ["hilp", "ebm", "ebm_paper"]
+    for stage in ("hilp", "ebm", "ebm_paper"):
+        recorded = json.loads((run / stage / "results.json").read_text())["train_seconds_this_run"]
+        assert again["train_seconds"][stage] == saved["train_seconds"][stage] == recorded > 0
+    assert "hilp | 0 (reused) |" in (run / "report.md").read_text()
     assert saved["size"] == "tiny" and saved["config"]["hilp"]["train"]["steps"] == 20
     # publish_dir: the finished run's small files are copied to the committed-results folder ...
     common = [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}", f"publish_dir={tmp_path / 'pub'}"]

@@ -230,8 +230,11 @@ def write_report(run_dir: Path, results: dict) -> None:
         for m in turned:
             row = [100 * ev[m]["turned_over"][t] for t in tasks]
             lines.append(f"| {names.get(m, m)} | " + " | ".join(f"{v:.0f}" for v in row) + f" | {sum(row) / len(row):.1f} |")
-    lines += ["", "| stage | seconds |", "|---|---|"]
-    lines += [f"| {k} | {v:.0f} |" for k, v in results["wall_seconds"].items()]
+    trained, reused = results.get("train_seconds") or {}, set(results.get("reused_stages") or ())
+    lines += ["", "| stage | wall seconds (this run) | training seconds (when trained) |", "|---|---|---|"]
+    for k, v in results["wall_seconds"].items():
+        t = trained.get(k)
+        lines.append(f"| {k} | {v:.0f}{' (reused)' if k in reused else ''} | {'' if t is None else f'{t:.0f}'} |")
     lines += ["", "## Figures", ""]
     lines += [f"![{name}]({path})" for name, path in results["figures"].items()] or [
         "In the run folder (`figures/`); not published with the results."]
@@ -276,7 +279,7 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
                          episode_length=gen.get("episode_length"), expert=gen.get("expert"), progress=progress)
     walls["dataset"] = time.perf_counter() - start
 
-    stages, stage_results = {}, {}
+    stages, stage_results, reused = {}, {}, []
     for i, stage in enumerate(chain):
         stage_dir, start, stage_cfg = run_dir / stage, time.perf_counter(), stage_cfgs[stage]
         if not model_file(stage_dir, stage).exists() or not (stage_dir / "results.json").exists():
@@ -288,6 +291,7 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
             train(stage_cfg, stage_dir, progress=progress)
         else:
             _check_finished_stage(stage_dir, stage_cfg)
+            reused.append(stage)
         stages[stage] = stage_dir
         stage_results[stage] = json.loads((stage_dir / "results.json").read_text())
         walls[stage] = time.perf_counter() - start
@@ -332,7 +336,11 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
         # each stage's own extras: the top-level ones are this run's chain's (an energy model's planner and
         # basin there are the final agent's when two energy models share the folder)
         "stage_extras": stage_extras,
-        "wall_seconds": walls, "dataset_generated": generated, "figures": figures, "code": code_version(),
+        # this invocation's wall time per step (a reused stage's is only its check), and each stage's own
+        # training time as its results.json recorded it when it was trained
+        "wall_seconds": walls, "reused_stages": reused,
+        "train_seconds": {stage: stage_results[stage].get("train_seconds_this_run") for stage in chain},
+        "dataset_generated": generated, "figures": figures, "code": code_version(),
         "artifacts": {stage: str(model_file(stages[stage], stage)) for stage in chain},
         "config": {"pipeline": OmegaConf.to_container(cfg, resolve=True),
                    **{stage: OmegaConf.to_container(c, resolve=True) for stage, c in stage_cfgs.items()}},
@@ -435,7 +443,7 @@ def _publish(run_dir: Path, publish: Path, results: dict, stages: list[str]) -> 
             merged["stage_extras"].setdefault(stage, (old.get("stage_extras") or {}).get(stage, {}))
             if stage in (old.get("config") or {}):
                 merged["config"].setdefault(stage, old["config"][stage])
-        own = {"stages", "artifacts", "wall_seconds", "figures", "code", "agent", "dataset_generated", "stale_stages"}
+        own = {"stages", "artifacts", "wall_seconds", "reused_stages", "train_seconds", "figures", "code", "agent", "dataset_generated", "stale_stages"}
         stale = any(v.startswith("published;") for v in merged["stale_stages"].values())
         for key, value in old.items():  # the published run's extras (e.g. its HILP encoder's Spearman), unless stale
             if not stale and key not in own and merged.get(key) is None:
