@@ -28,6 +28,7 @@ def main(cfg: DictConfig) -> None:
         workers=cfg.workers,
         expert=cfg.expert,
         overwrite=cfg.overwrite,
+        resume=cfg.resume,
     )
     meta_path = train_path.with_suffix(".json")
     meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}

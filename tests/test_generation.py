@@ -365,3 +365,113 @@ def test_in_memory_collection_makes_no_temporary_folder(tmp_path, monkeypatch):
                      progress=False, spill_above_bytes=0)
     assert len(made) == 1 and made[0]["dir"] == tmp_path / "disk"
     assert not any(p.name.startswith(".") for p in (tmp_path / "disk").iterdir())
+
+
+def _same_files(a: tuple, b: tuple) -> None:
+    for x_path, y_path in zip(a, b, strict=True):
+        with np.load(x_path) as x, np.load(y_path) as y:
+            assert x.files == y.files
+            for k in x.files:
+                np.testing.assert_array_equal(x[k], y[k])
+
+
+def test_a_resumable_collection_interrupted_continues_to_the_files_of_an_uninterrupted_one(tmp_path, monkeypatch):
+    """resume=True: an interrupted disk-backed collection keeps its finished episodes; the next call collects
+    only the others and writes the same files as a collection that was never interrupted."""
+    import torchrl_ebm.data.generation.generate as gen
+
+    kw = dict(num_episodes=40, episode_length=10, workers=1, progress=False, spill_above_bytes=0, seed=3)
+    ref = generate_dataset("pointmaze-medium-explore", tmp_path / "ref", **kw)
+    calls, original = [], gen._collect_chunk
+
+    def failing(indices):  # 44 episodes in chunks of 11: the third chunk is interrupted
+        calls.append(list(indices))
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return original(indices)
+
+    monkeypatch.setattr(gen, "_collect_chunk", failing)
+    out = tmp_path / "data"
+    with pytest.raises(KeyboardInterrupt):
+        generate_dataset("pointmaze-medium-explore", out, resume=True, save_every_seconds=1e9, **kw)
+    partial = out / ".pointmaze-medium-explore-v0-partial"
+    assert [p.name for p in out.iterdir()] == [partial.name]  # no dataset file, only the kept collection
+    with np.load(partial / "progress.npz") as p:
+        assert p["done"].tolist() == [True] * 22 + [False] * 22  # recorded on the interruption itself
+
+    # other settings are refused by name, the folder kept
+    with pytest.raises(OGBenchInputError, match="other settings.*seed: 3 there, 4 now"):
+        generate_dataset("pointmaze-medium-explore", out, resume=True, **{**kw, "seed": 4})
+    assert partial.is_dir()
+
+    calls.clear()
+    got = generate_dataset("pointmaze-medium-explore", out, resume=True, **kw)
+    assert sorted(i for c in calls for i in c) == list(range(22, 44))  # only the episodes not yet done
+    _same_files(ref, got)
+    meta = json.loads(got[0].with_suffix(".json").read_text())
+    assert meta["resumed_from_episodes"] == 22 and meta["disk_backed_arrays"] is True
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in (tmp_path / "ref").iterdir())
+
+
+def test_a_damaged_or_stale_kept_collection_is_a_clear_error_and_overwrite_starts_again(tmp_path, monkeypatch):
+    import torchrl_ebm.data.generation.generate as gen
+
+    kw = dict(num_episodes=40, episode_length=10, workers=1, progress=False, spill_above_bytes=0)
+    original = gen._collect_chunk
+
+    def failing(indices):
+        if indices[0] > 0:
+            raise KeyboardInterrupt
+        return original(indices)
+
+    monkeypatch.setattr(gen, "_collect_chunk", failing)
+    with pytest.raises(KeyboardInterrupt):
+        generate_dataset("pointmaze-medium-explore", tmp_path, resume=True, **kw)
+    monkeypatch.setattr(gen, "_collect_chunk", original)
+    partial = tmp_path / ".pointmaze-medium-explore-v0-partial"
+    with open(partial / "qpos.bin", "r+b") as f:
+        f.truncate(8)
+    with pytest.raises(OGBenchInputError, match="qpos.bin: missing or not"):
+        generate_dataset("pointmaze-medium-explore", tmp_path, resume=True, **kw)
+    (partial / "progress.npz").write_bytes(b"not an npz")
+    with pytest.raises(OGBenchInputError, match="(qpos.bin|progress.npz)"):
+        generate_dataset("pointmaze-medium-explore", tmp_path, resume=True, **kw)
+    ref = generate_dataset("pointmaze-medium-explore", tmp_path / "ref", **kw)
+    got = generate_dataset("pointmaze-medium-explore", tmp_path, resume=True, overwrite=True, **kw)
+    _same_files(ref, got)
+    assert not partial.exists()
+    assert json.loads(got[0].with_suffix(".json").read_text())["resumed_from_episodes"] == 0
+
+
+_KILLED_RESUMABLE = _KILLED_GENERATION.replace("spill_above_bytes=0)", "spill_above_bytes=0, resume=True, seed=2)")
+
+
+def test_a_killed_resumable_collection_keeps_its_episodes_and_continues(tmp_path):
+    """SIGTERM mid-collection with resume=True: the process exits 143, the finished chunk is kept, and a
+    later call writes the files an uninterrupted collection writes."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    assert "resume=True" in _KILLED_RESUMABLE
+    out, ready = tmp_path / "data", tmp_path / "ready"
+    proc = subprocess.Popen([sys.executable, "-c", _KILLED_RESUMABLE, str(out), str(ready)])
+    try:
+        deadline = time.monotonic() + 120
+        while not ready.exists():
+            assert proc.poll() is None and time.monotonic() < deadline, "the generation did not start"
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+    finally:
+        proc.kill()
+    partial = out / ".pointmaze-medium-explore-v0-partial"
+    with np.load(partial / "progress.npz") as p:
+        kept = int(p["done"].sum())
+    assert 0 < kept < 44
+    kw = dict(num_episodes=40, episode_length=10, workers=1, progress=False, spill_above_bytes=0, seed=2)
+    got = generate_dataset("pointmaze-medium-explore", out, resume=True, **kw)
+    _same_files(generate_dataset("pointmaze-medium-explore", tmp_path / "ref", **kw), got)
+    assert json.loads(got[0].with_suffix(".json").read_text())["resumed_from_episodes"] == kept
+    assert not partial.exists()

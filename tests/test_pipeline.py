@@ -359,3 +359,21 @@ def test_a_finished_stage_saved_before_a_null_field_existed_is_reused(tmp_path):
         _check_finished_stage(stage, OmegaConf.create({"seed": 0, "agent": {"loss": {"tau": 0.005, "skill_tau": 0.02}}}))
     with pytest.raises(OGBenchInputError, match=r"different config.*seed: 0 != 1"):
         _check_finished_stage(stage, OmegaConf.create({"seed": 1, "agent": {"loss": {"tau": 0.005}}}))
+
+
+def test_generate_resume_is_not_a_dataset_setting_of_a_published_run(tmp_path, compose_cfg):
+    """A summary published before ``generate.resume`` existed is still this run's (resuming writes the same
+    files); a field that does change the dataset still refuses it, by name."""
+    from torchrl_ebm.trainers.pipeline import _dataset_settings
+    from torchrl_ebm.trainers.publish import check_published
+
+    now = OmegaConf.to_container(compose_cfg("pipeline", ["task=pointmaze-medium-navigate"]), resolve=True)
+    assert now["generate"]["resume"] is True
+    older = json.loads(json.dumps(now))
+    del older["generate"]["resume"]
+    check_published(tmp_path / "results.json", _dataset_settings(now), _dataset_settings(older))
+    check_published(tmp_path / "results.json", _dataset_settings({**now, "generate": {**now["generate"], "resume": False}}),
+                    _dataset_settings(older))
+    older["generate"]["expert"] = "other_expert.pt"
+    with pytest.raises(OGBenchInputError, match="expert"):
+        check_published(tmp_path / "results.json", _dataset_settings(now), _dataset_settings(older))

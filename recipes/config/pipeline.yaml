@@ -70,6 +70,7 @@ overrides:
   qrl: []
 generate:                 # a missing dataset is generated here with the task's OGBench settings
   expert: null            # antmaze: an ant_expert.pt (null: the one shipped in torchrl_ebm/experts)
+  resume: true            # an interrupted disk-backed collection (explore) keeps its episodes; a re-run continues it
 figures:
   states: 8000            # dataset states drawn in the landscape / distance maps
   plan_waypoints: 80

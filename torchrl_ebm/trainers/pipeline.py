@@ -276,7 +276,8 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
     if generated:
         gen = cfg.get("generate") or {}
         generate_dataset(task, cfg.data_dir, seed=cfg.data_seed, num_episodes=gen.get("num_episodes"),
-                         episode_length=gen.get("episode_length"), expert=gen.get("expert"), progress=progress)
+                         episode_length=gen.get("episode_length"), expert=gen.get("expert"), progress=progress,
+                         resume=bool(gen.get("resume", True)))
     walls["dataset"] = time.perf_counter() - start
 
     stages, stage_results, reused = {}, {}, []
@@ -355,6 +356,15 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
 _DATASET_FIELDS = ("data_seed", "generate")  # pipeline fields that change a generated dataset
 
 
+def _dataset_settings(conf: dict) -> dict:
+    """The fields of a pipeline config that change a generated dataset (``generate.resume`` does not: a resumed
+    collection writes the files of an uninterrupted one)."""
+    out = {k: conf.get(k) for k in _DATASET_FIELDS}
+    if isinstance(out["generate"], dict):
+        out["generate"] = {k: v for k, v in out["generate"].items() if k != "resume"}
+    return out
+
+
 def _published_stage_config(publish: Path, stage: str, summary: dict) -> dict | None:
     """The composed config a published stage was trained with: its ``config.yaml``, else the summary's entry."""
     path = publish / stage / "config.yaml"
@@ -373,8 +383,7 @@ def _published_summary(publish: Path, chain: list[str], stage_cfgs: dict[str, Di
         return None
     recorded = (summary.get("config") or {}).get("pipeline") or {}
     now = OmegaConf.to_container(cfg, resolve=True)
-    check_published(publish / "results.json", {k: now.get(k) for k in _DATASET_FIELDS},
-                    {k: recorded.get(k) for k in _DATASET_FIELDS})
+    check_published(publish / "results.json", _dataset_settings(now), _dataset_settings(recorded))
     complete = True
     stale = summary.get("stale_stages") or {}
     for stage in chain:

@@ -7,13 +7,19 @@ Writes ``<out_dir>/<dataset_id>.npz`` (``num_episodes`` episodes) and ``<dataset
 Files are written to temporary names and renamed, so an interrupted run leaves nothing that
 looks complete. Datasets larger than ``spill_above_bytes`` (the 5M-transition explore datasets: ~1.5 GB
 of arrays) are collected into disk-backed arrays (``np.memmap``, in a temporary folder beside the
-output) and compressed from there in 16 MiB pieces, so memory stays bounded whatever the size.
+output) and compressed from there in 16 MiB pieces, so memory stays bounded whatever the size. With
+``resume=True`` such a collection keeps its arrays and a record of the finished episodes in
+``<out_dir>/.<dataset_id>-partial/`` when it is interrupted, and the next call with the same settings
+continues from there (each episode's seed depends only on its index, so the files are the same as an
+uninterrupted run's).
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import multiprocessing as mp
 import os
+import shutil
 import tempfile
 import time
 from dataclasses import asdict, dataclass
@@ -128,6 +134,98 @@ def _atomic_savez(path: Path, arrays: dict[str, np.ndarray]) -> None:
     atomic_write(path, write)
 
 
+def _expert_identity(expert: DirectionPolicy | None) -> str | None:
+    """What a resumed collection checks its expert against: the sha256 of an expert file, else the policy's class."""
+    if expert is None:
+        return None
+    path = getattr(expert, "path", None)
+    if path is not None and Path(path).is_file():
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+        return f"sha256:{h.hexdigest()}"
+    return f"{type(expert).__module__}.{type(expert).__qualname__}"
+
+
+class _Partial:
+    """The disk-backed arrays of a resumable collection and its record of finished episodes.
+
+    ``<folder>/settings.json`` (what is collected, the arrays' shapes and dtypes), one ``<field>.bin`` per
+    array (``np.memmap``), and ``progress.npz`` (``done``, ``reached``, ``flipped`` per episode, the
+    collection seconds so far). ``save`` flushes the arrays before it records an episode as done, so a
+    record never claims an episode whose rows are not on disk."""
+
+    def __init__(self, folder: Path, settings: dict, arrays: dict[str, np.ndarray], done: np.ndarray,
+                 reached: np.ndarray, flipped: np.ndarray, seconds: float):
+        self.folder, self.settings, self.arrays = folder, settings, arrays
+        self.done, self.reached, self.flipped, self.seconds = done, reached, flipped, seconds
+
+    @staticmethod
+    def create(folder: Path, settings: dict, shapes: dict) -> dict[str, np.ndarray]:
+        if folder.exists():
+            shutil.rmtree(folder)
+        folder.mkdir(parents=True)
+        settings = {**settings, "fields": {k: [list(shape), np.dtype(dtype).str] for k, (shape, dtype) in shapes.items()}}
+        atomic_write_text(folder / "settings.json", json.dumps(settings, indent=2))
+        return {k: _reserve(folder / f"{k}.bin", shape, dtype) for k, (shape, dtype) in shapes.items()}
+
+    @staticmethod
+    def open(folder: Path, settings: dict) -> _Partial | None:
+        """The collection in ``folder`` if it has these settings; None if there is none; an error naming
+        the differing settings, or the damaged file, otherwise."""
+        if not (folder / "settings.json").is_file():
+            return None
+        try:
+            saved = json.loads((folder / "settings.json").read_text())
+        except (OSError, ValueError) as e:
+            raise OGBenchInputError(f"{folder}: unreadable settings.json of an unfinished collection ({e}); delete "
+                                    "the folder or pass overwrite=True") from e
+        differ = [f"{k}: {saved.get(k)!r} there, {v!r} now" for k, v in settings.items() if saved.get(k) != v]
+        if differ:
+            raise OGBenchInputError(f"{folder} holds an unfinished collection with other settings ({'; '.join(differ)}); "
+                                    "delete the folder or pass overwrite=True to start again")
+        arrays = {}
+        for k, (shape, dtype) in saved["fields"].items():
+            path, size = folder / f"{k}.bin", int(np.prod(shape)) * np.dtype(dtype).itemsize
+            if not path.is_file() or path.stat().st_size != size:
+                raise OGBenchInputError(f"{path}: missing or not {size} bytes in an unfinished collection; delete "
+                                        f"{folder} or pass overwrite=True")
+            arrays[k] = np.memmap(path, dtype=np.dtype(dtype), mode="r+", shape=tuple(shape))
+        n = settings["episodes"]
+        try:
+            with np.load(folder / "progress.npz") as p:
+                done, reached, flipped, seconds = p["done"], p["reached"], p["flipped"], float(p["seconds"])
+        except FileNotFoundError:  # killed before its first record: nothing is done yet
+            done, reached, flipped, seconds = np.zeros(n, bool), np.zeros(n, np.int64), np.zeros(n, bool), 0.0
+        except (OSError, ValueError, KeyError) as e:
+            raise OGBenchInputError(f"{folder / 'progress.npz'}: unreadable ({e}); delete {folder} or pass "
+                                    "overwrite=True") from e
+        if done.shape != (n,) or reached.shape != (n,) or flipped.shape != (n,):
+            raise OGBenchInputError(f"{folder / 'progress.npz'}: not a record of {n} episodes; delete {folder} or "
+                                    "pass overwrite=True")
+        return _Partial(folder, saved, arrays, done.astype(bool), reached.astype(np.int64), flipped.astype(bool), seconds)
+
+    def save(self, done: np.ndarray, reached: np.ndarray, flipped: np.ndarray, seconds: float) -> None:
+        for a in self.arrays.values():
+            a.flush()
+
+        def write(tmp: Path) -> None:
+            with open(tmp, "wb") as f:
+                np.savez(f, done=done, reached=reached, flipped=flipped, seconds=np.float64(seconds))
+
+        atomic_write(self.folder / "progress.npz", write)
+
+
+def _reserve(path: Path, shape, dtype) -> np.memmap:
+    """A disk-backed array at ``path``, its space reserved: a full disk is an OSError here, not a SIGBUS later."""
+    with open(path, "wb") as f:
+        size = int(np.prod(shape)) * np.dtype(dtype).itemsize
+        if hasattr(os, "posix_fallocate") and size:
+            os.posix_fallocate(f.fileno(), 0, size)
+    return np.memmap(path, dtype=dtype, mode="r+", shape=shape)
+
+
 @terminate_cleanly()  # a kill (SIGTERM) mid-collection still removes the disk-backed arrays and temporaries
 def generate_dataset(
     task: OGBenchTask | str,
@@ -142,6 +240,8 @@ def generate_dataset(
     overwrite: bool = False,
     progress: bool = True,
     spill_above_bytes: int = 2**30,
+    resume: bool = False,
+    save_every_seconds: float = 30.0,
 ) -> tuple[Path, Path]:
     """Collect a dataset with OGBench's procedure and write the train and ``-val`` files.
 
@@ -162,6 +262,13 @@ def generate_dataset(
         spill_above_bytes: datasets whose arrays would take more than this many bytes are collected
             into disk-backed arrays in a temporary folder beside the output (removed afterwards), not
             in memory.
+        resume: a disk-backed collection (above ``spill_above_bytes``) keeps its arrays and its finished
+            episodes in ``<data_dir>/.<dataset_id>-partial/`` (recorded every ``save_every_seconds`` and when
+            it is interrupted: an error, Ctrl-C, SIGTERM), and a call with the same settings continues
+            from there; the folder goes once both files are written. Without it (the default) an
+            interrupted collection leaves nothing. An unfinished folder with other settings is an error
+            (``overwrite=True`` starts again). In-memory collections are not resumable.
+        save_every_seconds: how often a resumable collection records its finished episodes.
 
     Returns:
         ``(train_path, val_path)``.
@@ -174,9 +281,12 @@ def generate_dataset(
         expert = resolve_expert(task, expert)
     make_direction_policy(task, expert)  # fail fast, before any worker starts
     train_path, val_path = dataset_paths(task, data_dir)
+    partial_dir = train_path.parent / f".{task.dataset_id}-partial"
     if train_path.exists() and val_path.exists() and not overwrite:
         return train_path, val_path
     train_path.parent.mkdir(parents=True, exist_ok=True)
+    if overwrite and partial_dir.exists():
+        shutil.rmtree(partial_dir)
 
     n_train, n_val = cfg.num_episodes, cfg.num_episodes // 10
     n_total, rows = n_train + n_val, cfg.episode_length + 1
@@ -184,38 +294,49 @@ def generate_dataset(
         workers = default_workers(n_total * rows)
     workers = max(1, min(int(workers), n_total))
     chunk = max(1, min(16, n_total // (4 * workers) or 1))
-    chunks = [list(range(s, min(s + chunk, n_total))) for s in range(0, n_total, chunk)]
 
     out: dict[str, np.ndarray] | None = None
     reached = np.zeros(n_total, dtype=np.int64)
     flipped = np.zeros(n_total, dtype=bool)  # ant: the episode turned the ant upside down at some step
-    start = time.perf_counter()
-    bar = tqdm(total=n_total, desc=f"generate {task.dataset_id}", unit="ep", disable=not progress)
+    done = np.zeros(n_total, dtype=bool)
+    settings = {**asdict(cfg), "episodes": n_total, "rows_per_episode": rows, "expert": _expert_identity(expert)}
+    partial = _Partial.open(partial_dir, settings) if resume else None
+    earlier_seconds, resumed_episodes = 0.0, 0
+    if partial is not None:  # an interrupted collection with these settings: continue it
+        out, done, reached, flipped = partial.arrays, partial.done, partial.reached, partial.flipped
+        earlier_seconds, resumed_episodes = partial.seconds, int(done.sum())
+    remaining = [int(i) for i in np.flatnonzero(~done)]
+    chunks = [remaining[s : s + chunk] for s in range(0, len(remaining), chunk)]
+    start = last_save = time.perf_counter()
+    bar = tqdm(total=n_total, initial=resumed_episodes, desc=f"generate {task.dataset_id}", unit="ep",
+               disable=not progress)
     spill: tempfile.TemporaryDirectory | None = None  # created only when the dataset is collected on disk
 
     def cleanup() -> None:
         if spill is not None:
             spill.cleanup()
 
+    def keep() -> None:  # a resumable collection interrupted: record what is done, keep the folder
+        if partial is not None:
+            partial.save(done, reached, flipped, earlier_seconds + time.perf_counter() - start)
+            print(f"generate {task.dataset_id}: interrupted; {int(done.sum())} of {n_total} episodes kept in "
+                  f"{partial.folder} (the same call continues from them)")
+
     def allocate(ep: EpisodeArrays) -> dict[str, np.ndarray]:
+        nonlocal spill, partial
         shapes = {k: ((n_total * rows, *getattr(ep, k).shape[1:]), getattr(ep, k).dtype) for k in _FIELDS}
         nbytes = sum(int(np.prod(shape)) * np.dtype(dtype).itemsize for shape, dtype in shapes.values())
         if nbytes <= spill_above_bytes:
             return {k: np.empty(shape, dtype) for k, (shape, dtype) in shapes.items()}
-        nonlocal spill
+        if resume:
+            arrays = _Partial.create(partial_dir, settings, shapes)
+            partial = _Partial(partial_dir, settings, arrays, done, reached, flipped, 0.0)
+            return arrays
         spill = tempfile.TemporaryDirectory(prefix=f".{task.dataset_id}-arrays-", dir=train_path.parent)
-        arrays = {}
-        for k, (shape, dtype) in shapes.items():
-            path = Path(spill.name) / f"{k}.bin"
-            with open(path, "wb") as f:  # reserve the space: a full disk is an OSError here, not a SIGBUS later
-                size = int(np.prod(shape)) * np.dtype(dtype).itemsize
-                if hasattr(os, "posix_fallocate") and size:
-                    os.posix_fallocate(f.fileno(), 0, size)
-            arrays[k] = np.memmap(path, dtype=dtype, mode="r+", shape=shape)
-        return arrays
+        return {k: _reserve(Path(spill.name) / f"{k}.bin", shape, dtype) for k, (shape, dtype) in shapes.items()}
 
     def place(results):
-        nonlocal out
+        nonlocal out, last_save
         for i, ep in results:
             if out is None:
                 out = allocate(ep)
@@ -224,7 +345,11 @@ def generate_dataset(
             reached[i] = ep.goals_reached
             if task.agent == "ant":
                 flipped[i] = bool(turned_over(ep.qpos).any())
+            done[i] = True  # after its rows: a record taken now never claims a half-written episode
         bar.update(len(results))
+        if partial is not None and time.perf_counter() - last_save >= save_every_seconds:
+            partial.save(done, reached, flipped, earlier_seconds + time.perf_counter() - start)
+            last_save = time.perf_counter()
 
     threads = torch.get_num_threads()  # in-process collection sets one thread for the expert: restored below
     try:
@@ -238,28 +363,35 @@ def generate_dataset(
                 try:
                     for results in pool.imap_unordered(_collect_chunk, chunks):
                         place(results)
-                except BaseException:  # the arrays go before the pool's teardown (which can block if a worker
-                    out = None         # killed with the parent died holding a queue lock)
+                except BaseException:  # the arrays go (or are recorded) before the pool's teardown (which can
+                    keep()             # block if a worker killed with the parent died holding a queue lock)
+                    partial = out = None
                     cleanup()
                     raise
     except BaseException:
-        out = None  # (a memmap holds its file open)
+        keep()
+        partial = out = None  # (a memmap holds its file open)
         cleanup()
         raise
     finally:
         bar.close()
         _WORKER.clear()
         torch.set_num_threads(threads)
-    collect_seconds = time.perf_counter() - start
+    collect_seconds = earlier_seconds + time.perf_counter() - start
 
     split = n_train * rows
-    spilled = spill is not None
+    spilled = spill is not None or partial is not None
+    if partial is not None:  # every episode is on disk: recorded, so an interrupted write starts from here
+        partial.save(done, reached, flipped, collect_seconds)
     try:  # the disk-backed arrays (if any) are removed once both files are written, or on error
         _atomic_savez(train_path, {k: v[:split] for k, v in out.items()})
         _atomic_savez(val_path, {k: v[split:] for k, v in out.items()})
     finally:
         out = None
         cleanup()
+    if partial is not None:
+        partial.arrays = None
+        shutil.rmtree(partial.folder)
     meta = {
         "generator": "torchrl_ebm.data.generation",
         "dataset_id": task.dataset_id,
@@ -268,8 +400,9 @@ def generate_dataset(
         **asdict(cfg),
         "val_episodes": n_val,
         "train_transitions": n_train * cfg.episode_length,
-        "collect_seconds": round(collect_seconds, 2),
-        "total_seconds": round(time.perf_counter() - start, 2),
+        "collect_seconds": round(collect_seconds, 2),  # over every call of a resumed collection
+        "total_seconds": round(earlier_seconds + time.perf_counter() - start, 2),
+        "resumed_from_episodes": resumed_episodes,
         "workers": workers,
         "disk_backed_arrays": spilled,
         # navigate: commanded goals reached per episode (each reached goal is replaced by a new one);
