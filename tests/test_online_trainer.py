@@ -1,7 +1,6 @@
 """Online fine-tuning under torchrl's Trainer: the planner's own rollouts train the skill actor and the energy,
 the encoder stays frozen, and HILP's target update runs before the optimizer step (towards the pre-update
 critic), as offline."""
-import pytest
 import torch
 from tensordict import TensorDict
 

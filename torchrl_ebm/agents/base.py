@@ -182,11 +182,11 @@ class Agent(nn.Module, metaclass=abc.ABCMeta):
                 continue
             settings = {**rule.get("all", {}), **rule.get("agents", {}).get(cls.name, {})}
             for setting, value in settings.items():
-                for field in cls.task_setting_fields.get(setting, ()):
+                for target in cls.task_setting_fields.get(setting, ()):
                     if isinstance(value, dict):
-                        out.update({f"{field}.{k}": v for k, v in value.items()})
+                        out.update({f"{target}.{k}": v for k, v in value.items()})
                     else:
-                        out[field] = value
+                        out[target] = value
         return out
 
     @classmethod

@@ -14,7 +14,6 @@ from __future__ import annotations
 import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictSequential
 
 from torchrl_ebm.agents.base import Agent, OfflineData
 from torchrl_ebm.agents.hilp import HILPAgent

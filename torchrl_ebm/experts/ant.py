@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from tensordict import TensorDict
+from tensordict import TensorDict  # noqa: F401 (the docstring examples use it)
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.checkpoint import Checkpoint, GlobalRNGState, StateDictCheckpointAdapter

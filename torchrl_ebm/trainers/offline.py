@@ -444,7 +444,7 @@ class OfflineTrainer:
         then :meth:`~torchrl_ebm.agents.Agent.prepare`'s draws), so seed ``s`` gets the data order and
         numbers of that run (up to float rounding of batched matmuls). No validation batches; periodic
         evaluations (``eval.interval``) evaluate each seed's current parameters (``history``)."""
-        cfg, device, seeds = self.cfg, self.device, self.seeds
+        device, seeds = self.device, self.seeds
         self._start()
         data = self._data()  # opened once: building the buffers draws no random numbers
         agents, streams = [], []
