@@ -395,7 +395,7 @@ def test_a_resumable_collection_interrupted_continues_to_the_files_of_an_uninter
     with pytest.raises(KeyboardInterrupt):
         generate_dataset("pointmaze-medium-explore", out, resume=True, save_every_seconds=1e9, **kw)
     partial = out / ".pointmaze-medium-explore-v0-partial"
-    assert [p.name for p in out.iterdir()] == [partial.name]  # no dataset file, only the kept collection
+    assert sorted(p.name for p in out.iterdir()) == [partial.name, partial.name + ".lock"]  # no dataset file
     with np.load(partial / "progress.npz") as p:
         assert p["done"].tolist() == [True] * 22 + [False] * 22  # recorded on the interruption itself
 
@@ -433,8 +433,14 @@ def test_a_damaged_or_stale_kept_collection_is_a_clear_error_and_overwrite_start
         f.truncate(8)
     with pytest.raises(OGBenchInputError, match="qpos.bin: missing or not"):
         generate_dataset("pointmaze-medium-explore", tmp_path, resume=True, **kw)
+    with open(partial / "qpos.bin", "r+b") as f:  # its size back: now the record is what is damaged
+        f.truncate(44 * 11 * 2 * 4)
     (partial / "progress.npz").write_bytes(b"not an npz")
-    with pytest.raises(OGBenchInputError, match="(qpos.bin|progress.npz)"):
+    with pytest.raises(OGBenchInputError, match="progress.npz: unreadable"):
+        generate_dataset("pointmaze-medium-explore", tmp_path, resume=True, **kw)
+    settings = json.loads((partial / "settings.json").read_text())
+    (partial / "settings.json").write_text(json.dumps({k: v for k, v in settings.items() if k != "fields"}))
+    with pytest.raises(OGBenchInputError, match="unreadable settings.json"):
         generate_dataset("pointmaze-medium-explore", tmp_path, resume=True, **kw)
     ref = generate_dataset("pointmaze-medium-explore", tmp_path / "ref", **kw)
     got = generate_dataset("pointmaze-medium-explore", tmp_path, resume=True, overwrite=True, **kw)
@@ -475,3 +481,81 @@ def test_a_killed_resumable_collection_keeps_its_episodes_and_continues(tmp_path
     _same_files(generate_dataset("pointmaze-medium-explore", tmp_path / "ref", **kw), got)
     assert json.loads(got[0].with_suffix(".json").read_text())["resumed_from_episodes"] == kept
     assert not partial.exists()
+
+
+def test_a_resumable_collection_interrupted_while_writing_its_files_only_writes_them_again(tmp_path, monkeypatch):
+    import torchrl_ebm.data.generation.generate as gen
+
+    kw = dict(num_episodes=40, episode_length=10, workers=1, progress=False, spill_above_bytes=0)
+    original_save, calls = gen._atomic_savez, []
+
+    def failing_val(path, arrays):
+        if path.name.endswith("-val.npz"):
+            raise KeyboardInterrupt
+        original_save(path, arrays)
+
+    monkeypatch.setattr(gen, "_atomic_savez", failing_val)
+    with pytest.raises(KeyboardInterrupt):
+        generate_dataset("pointmaze-medium-explore", tmp_path, resume=True, **kw)
+    partial = tmp_path / ".pointmaze-medium-explore-v0-partial"
+    with np.load(partial / "progress.npz") as p:
+        assert p["done"].all()
+    monkeypatch.setattr(gen, "_atomic_savez", original_save)
+    original_collect = gen._collect_chunk
+    monkeypatch.setattr(gen, "_collect_chunk", lambda i: calls.append(i) or original_collect(i))
+    got = generate_dataset("pointmaze-medium-explore", tmp_path, resume=True, **kw)
+    assert calls == [] and not partial.exists()
+    _same_files(generate_dataset("pointmaze-medium-explore", tmp_path / "ref", **kw), got)
+
+
+def test_a_second_resumable_collection_waits_for_the_first_and_finds_its_files(tmp_path, monkeypatch):
+    """Two collections of one dataset (two pipeline seeds on one task): the second waits for the first's lock,
+    then returns the files the first wrote, collecting nothing."""
+    import threading
+
+    import torchrl_ebm.data.generation.generate as gen
+
+    kw = dict(num_episodes=40, episode_length=10, workers=1, progress=False, spill_above_bytes=0)
+    got, calls = {}, []
+    with gen._locked(tmp_path / ".pointmaze-medium-explore-v0-partial.lock", "the first collection"):
+        second = threading.Thread(target=lambda: got.update(
+            paths=generate_dataset("pointmaze-medium-explore", tmp_path, resume=True, **kw)))
+        second.start()
+        second.join(1.0)
+        assert second.is_alive()  # waiting for the lock
+        first = generate_dataset("pointmaze-medium-explore", tmp_path, **kw)
+        original = gen._collect_chunk
+        monkeypatch.setattr(gen, "_collect_chunk", lambda i: calls.append(i) or original(i))
+    second.join(60)
+    assert not second.is_alive() and got["paths"] == first and calls == []
+
+
+_HARD_KILLED = """
+import os, sys, signal
+import torchrl_ebm.data.generation.generate as gen
+
+original = gen._collect_chunk
+
+def kill_on_third(indices):  # SIGKILL: no handler runs, only the periodic record can have kept anything
+    if indices[0] >= 22:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return original(indices)
+
+gen._collect_chunk = kill_on_third
+gen.generate_dataset("pointmaze-medium-explore", sys.argv[1], num_episodes=40, episode_length=10, workers=1,
+                     progress=False, spill_above_bytes=0, resume=True, save_every_seconds=0)
+"""
+
+
+def test_a_hard_killed_resumable_collection_keeps_what_its_last_record_holds(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "data"
+    proc = subprocess.run([sys.executable, "-c", _HARD_KILLED, str(out)], timeout=120)
+    assert proc.returncode == -9
+    with np.load(out / ".pointmaze-medium-explore-v0-partial" / "progress.npz") as p:
+        assert p["done"].tolist() == [True] * 22 + [False] * 22  # recorded after each chunk (save_every_seconds=0)
+    kw = dict(num_episodes=40, episode_length=10, workers=1, progress=False, spill_above_bytes=0)
+    got = generate_dataset("pointmaze-medium-explore", out, resume=True, **kw)
+    _same_files(generate_dataset("pointmaze-medium-explore", tmp_path / "ref", **kw), got)

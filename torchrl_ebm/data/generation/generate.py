@@ -15,6 +15,8 @@ uninterrupted run's).
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import multiprocessing as mp
@@ -163,30 +165,41 @@ class _Partial:
 
     @staticmethod
     def create(folder: Path, settings: dict, shapes: dict) -> dict[str, np.ndarray]:
+        """The arrays, their space reserved, then ``settings.json`` (a folder without it is not a collection);
+        on any failure (a full disk) the folder is removed."""
         if folder.exists():
             shutil.rmtree(folder)
         folder.mkdir(parents=True)
-        settings = {**settings, "fields": {k: [list(shape), np.dtype(dtype).str] for k, (shape, dtype) in shapes.items()}}
-        atomic_write_text(folder / "settings.json", json.dumps(settings, indent=2))
-        return {k: _reserve(folder / f"{k}.bin", shape, dtype) for k, (shape, dtype) in shapes.items()}
+        try:
+            arrays = {k: _reserve(folder / f"{k}.bin", shape, dtype) for k, (shape, dtype) in shapes.items()}
+            fields = {k: [list(shape), np.dtype(dtype).str] for k, (shape, dtype) in shapes.items()}
+            atomic_write_text(folder / "settings.json", json.dumps({**settings, "fields": fields}, indent=2))
+        except BaseException:
+            arrays = None
+            shutil.rmtree(folder, ignore_errors=True)
+            raise
+        return arrays
 
     @staticmethod
     def open(folder: Path, settings: dict) -> _Partial | None:
         """The collection in ``folder`` if it has these settings; None if there is none; an error naming
         the differing settings, or the damaged file, otherwise."""
-        if not (folder / "settings.json").is_file():
+        if not (folder / "settings.json").is_file():  # none, or one whose arrays were never all reserved
+            if folder.exists():
+                shutil.rmtree(folder, ignore_errors=True)
             return None
         try:
             saved = json.loads((folder / "settings.json").read_text())
-        except (OSError, ValueError) as e:
+            saved_fields = dict(saved["fields"])
+        except (OSError, ValueError, KeyError, TypeError) as e:
             raise OGBenchInputError(f"{folder}: unreadable settings.json of an unfinished collection ({e}); delete "
                                     "the folder or pass overwrite=True") from e
         differ = [f"{k}: {saved.get(k)!r} there, {v!r} now" for k, v in settings.items() if saved.get(k) != v]
         if differ:
             raise OGBenchInputError(f"{folder} holds an unfinished collection with other settings ({'; '.join(differ)}); "
-                                    "delete the folder or pass overwrite=True to start again")
+                                    "delete the folder, or pass overwrite=True (recipes: overwrite=true) to start again")
         arrays = {}
-        for k, (shape, dtype) in saved["fields"].items():
+        for k, (shape, dtype) in saved_fields.items():
             path, size = folder / f"{k}.bin", int(np.prod(shape)) * np.dtype(dtype).itemsize
             if not path.is_file() or path.stat().st_size != size:
                 raise OGBenchInputError(f"{path}: missing or not {size} bytes in an unfinished collection; delete "
@@ -267,7 +280,8 @@ def generate_dataset(
             it is interrupted: an error, Ctrl-C, SIGTERM), and a call with the same settings continues
             from there; the folder goes once both files are written. Without it (the default) an
             interrupted collection leaves nothing. An unfinished folder with other settings is an error
-            (``overwrite=True`` starts again). In-memory collections are not resumable.
+            (``overwrite=True`` starts again). In-memory collections are not resumable. One resumable
+            collection of a dataset runs at a time (``flock``): a second waits, then returns the first's files.
         save_every_seconds: how often a resumable collection records its finished episodes.
 
     Returns:
@@ -283,11 +297,58 @@ def generate_dataset(
     train_path, val_path = dataset_paths(task, data_dir)
     partial_dir = train_path.parent / f".{task.dataset_id}-partial"
     if train_path.exists() and val_path.exists() and not overwrite:
+        if resume and partial_dir.exists():
+            _leftover(partial_dir)
         return train_path, val_path
     train_path.parent.mkdir(parents=True, exist_ok=True)
-    if overwrite and partial_dir.exists():
-        shutil.rmtree(partial_dir)
+    if resume:  # one resumable collection of a dataset at a time; a second waits, then finds the files
+        lock = partial_dir.with_name(partial_dir.name + ".lock")
+        with _locked(lock, task.dataset_id):
+            if not (train_path.exists() and val_path.exists()) or overwrite:
+                _collect_and_write(task, cfg, expert, train_path, val_path, partial_dir, workers=workers,
+                                   progress=progress, spill_above_bytes=spill_above_bytes, resume=resume,
+                                   overwrite=overwrite, save_every_seconds=save_every_seconds)
+            # the files exist: the lock file goes (one waiting on it finds them too; an interrupted collection
+            # never gets here and leaves it, empty, beside its kept folder)
+            lock.unlink(missing_ok=True)
+        return train_path, val_path
+    return _collect_and_write(task, cfg, expert, train_path, val_path, partial_dir, workers=workers,
+                              progress=progress, spill_above_bytes=spill_above_bytes, resume=resume,
+                              overwrite=overwrite, save_every_seconds=save_every_seconds)
 
+
+def _leftover(partial_dir: Path) -> None:
+    """Beside existing files: a kept collection whose episodes are all done is what an interrupted clean-up
+    left (removed); another one is an interrupted ``overwrite`` (kept, and said)."""
+    try:
+        with np.load(partial_dir / "progress.npz") as p:
+            finished = bool(p["done"].all())
+    except Exception:
+        finished = False
+    if finished:
+        shutil.rmtree(partial_dir, ignore_errors=True)
+    else:
+        print(f"{partial_dir}: an unfinished collection is kept beside the existing files (overwrite=True continues "
+              "it; or delete it)")
+
+
+@contextlib.contextmanager
+def _locked(path: Path, what: str):
+    """An exclusive ``flock`` on ``path`` for the block (waits, saying so, while another process holds it)."""
+    with open(path, "a") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            print(f"generate {what}: another process is collecting it; waiting for it ({path})")
+            fcntl.flock(f, fcntl.LOCK_EX)
+        yield
+
+
+def _collect_and_write(task: OGBenchTask, cfg: GenerationConfig, expert: DirectionPolicy | None, train_path: Path,
+                       val_path: Path, partial_dir: Path, *, workers: int | None, progress: bool,
+                       spill_above_bytes: int, resume: bool, overwrite: bool,
+                       save_every_seconds: float) -> tuple[Path, Path]:
+    """The collection of :func:`generate_dataset` (its arguments, checked) and the files' writing."""
     n_train, n_val = cfg.num_episodes, cfg.num_episodes // 10
     n_total, rows = n_train + n_val, cfg.episode_length + 1
     if workers is None:  # worker start-up (~seconds) only pays off for real datasets
@@ -300,13 +361,23 @@ def generate_dataset(
     flipped = np.zeros(n_total, dtype=bool)  # ant: the episode turned the ant upside down at some step
     done = np.zeros(n_total, dtype=bool)
     settings = {**asdict(cfg), "episodes": n_total, "rows_per_episode": rows, "expert": _expert_identity(expert)}
-    partial = _Partial.open(partial_dir, settings) if resume else None
+    partial = None
+    if resume:
+        try:
+            partial = _Partial.open(partial_dir, settings)
+        except OGBenchInputError:
+            if not overwrite:
+                raise
+            shutil.rmtree(partial_dir)  # overwrite: a kept collection of other settings (or damaged) is discarded
+    elif overwrite and partial_dir.exists():
+        shutil.rmtree(partial_dir)
     earlier_seconds, resumed_episodes = 0.0, 0
     if partial is not None:  # an interrupted collection with these settings: continue it
         out, done, reached, flipped = partial.arrays, partial.done, partial.reached, partial.flipped
         earlier_seconds, resumed_episodes = partial.seconds, int(done.sum())
     remaining = [int(i) for i in np.flatnonzero(~done)]
     chunks = [remaining[s : s + chunk] for s in range(0, len(remaining), chunk)]
+    workers = max(1, min(workers, len(chunks)))
     start = last_save = time.perf_counter()
     bar = tqdm(total=n_total, initial=resumed_episodes, desc=f"generate {task.dataset_id}", unit="ep",
                disable=not progress)
@@ -317,10 +388,16 @@ def generate_dataset(
             spill.cleanup()
 
     def keep() -> None:  # a resumable collection interrupted: record what is done, keep the folder
-        if partial is not None:
+        if partial is None:
+            return
+        try:
             partial.save(done, reached, flipped, earlier_seconds + time.perf_counter() - start)
-            print(f"generate {task.dataset_id}: interrupted; {int(done.sum())} of {n_total} episodes kept in "
-                  f"{partial.folder} (the same call continues from them)")
+        except Exception as e:  # (the interruption is what is raised; the last periodic record stays)
+            print(f"generate {task.dataset_id}: could not record the finished episodes ({e!r}); {partial.folder} "
+                  "keeps its last record")
+            return
+        print(f"generate {task.dataset_id}: interrupted; {int(done.sum())} of {n_total} episodes kept in "
+              f"{partial.folder} (the same call continues from them)")
 
     def allocate(ep: EpisodeArrays) -> dict[str, np.ndarray]:
         nonlocal spill, partial
@@ -335,11 +412,20 @@ def generate_dataset(
         spill = tempfile.TemporaryDirectory(prefix=f".{task.dataset_id}-arrays-", dir=train_path.parent)
         return {k: _reserve(Path(spill.name) / f"{k}.bin", shape, dtype) for k, (shape, dtype) in shapes.items()}
 
+    shapes_checked = not resumed_episodes
+
     def place(results):
-        nonlocal out, last_save
+        nonlocal out, last_save, shapes_checked
         for i, ep in results:
             if out is None:
                 out = allocate(ep)
+            elif not shapes_checked:  # a kept folder written by other code?
+                for k in _FIELDS:
+                    if out[k].shape[1:] != getattr(ep, k).shape[1:] or out[k].dtype != getattr(ep, k).dtype:
+                        raise OGBenchInputError(f"{partial_dir}: its {k} rows are {out[k].shape[1:]} {out[k].dtype}, "
+                                                f"this collection's {getattr(ep, k).shape[1:]} {getattr(ep, k).dtype}; "
+                                                "delete the folder or pass overwrite=True")
+                shapes_checked = True
             for k in _FIELDS:
                 out[k][i * rows : (i + 1) * rows] = getattr(ep, k)
             reached[i] = ep.goals_reached
@@ -353,7 +439,9 @@ def generate_dataset(
 
     threads = torch.get_num_threads()  # in-process collection sets one thread for the expert: restored below
     try:
-        if workers == 1:
+        if not chunks:  # a resumed collection whose episodes are all on disk: only the files are left to write
+            pass
+        elif workers == 1:
             _init_worker(cfg, expert)
             for c in chunks:
                 place(_collect_chunk(c))
@@ -389,9 +477,8 @@ def generate_dataset(
     finally:
         out = None
         cleanup()
-    if partial is not None:
-        partial.arrays = None
-        shutil.rmtree(partial.folder)
+    kept = partial.folder if partial is not None else None
+    partial = None
     meta = {
         "generator": "torchrl_ebm.data.generation",
         "dataset_id": task.dataset_id,
@@ -415,4 +502,6 @@ def generate_dataset(
     }
     meta_path = train_path.with_suffix(".json")
     atomic_write_text(meta_path, json.dumps(meta, indent=2))
+    if kept is not None:  # after the files and their record: an interruption here leaves a folder the next call removes
+        shutil.rmtree(kept, ignore_errors=True)
     return train_path, val_path
