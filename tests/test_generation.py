@@ -294,25 +294,37 @@ gen.generate_dataset("pointmaze-medium-explore", sys.argv[1], num_episodes=40, e
 """
 
 
-def test_a_killed_disk_backed_collection_leaves_nothing(tmp_path):
-    """SIGTERM (``kill``, a scheduler's limit) mid-collection: the disk-backed arrays go, the process exits 143."""
+def _sigterm_mid_collection(script, out, ready, while_collecting=None):
+    """Run ``script`` (one of the ``_KILLED_*`` programs) in a subprocess, wait until it writes ``ready``
+    (its first chunk is done and the second is collecting), call ``while_collecting()`` if given, then send
+    SIGTERM and check that the process exits with 128 + SIGTERM, as a shell reports a ``kill``."""
     import signal
     import subprocess
     import sys
     import time
 
-    out, ready = tmp_path / "data", tmp_path / "ready"
-    proc = subprocess.Popen([sys.executable, "-c", _KILLED_GENERATION, str(out), str(ready)])
+    proc = subprocess.Popen([sys.executable, "-c", script, str(out), str(ready)])
     try:
         deadline = time.monotonic() + 120
         while not ready.exists():
             assert proc.poll() is None and time.monotonic() < deadline, "the generation did not start"
             time.sleep(0.05)
-        assert any(p.name.startswith(".") for p in out.iterdir())  # the disk-backed arrays' folder
+        if while_collecting is not None:
+            while_collecting()
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=60) == 128 + signal.SIGTERM
     finally:
         proc.kill()
+
+
+def test_a_killed_disk_backed_collection_leaves_nothing(tmp_path):
+    """SIGTERM (``kill``, a scheduler's limit) mid-collection: the disk-backed arrays go, the process exits 143."""
+    out, ready = tmp_path / "data", tmp_path / "ready"
+
+    def arrays_on_disk():
+        assert any(p.name.startswith(".") for p in out.iterdir())  # the disk-backed arrays' folder
+
+    _sigterm_mid_collection(_KILLED_GENERATION, out, ready, while_collecting=arrays_on_disk)
     assert list(out.iterdir()) == []
 
 
@@ -455,23 +467,9 @@ _KILLED_RESUMABLE = _KILLED_GENERATION.replace("spill_above_bytes=0)", "spill_ab
 def test_a_killed_resumable_collection_keeps_its_episodes_and_continues(tmp_path):
     """SIGTERM mid-collection with resume=True: the process exits 143, the finished chunk is kept, and a
     later call writes the files an uninterrupted collection writes."""
-    import signal
-    import subprocess
-    import sys
-    import time
-
     assert "resume=True" in _KILLED_RESUMABLE
     out, ready = tmp_path / "data", tmp_path / "ready"
-    proc = subprocess.Popen([sys.executable, "-c", _KILLED_RESUMABLE, str(out), str(ready)])
-    try:
-        deadline = time.monotonic() + 120
-        while not ready.exists():
-            assert proc.poll() is None and time.monotonic() < deadline, "the generation did not start"
-            time.sleep(0.05)
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
-    finally:
-        proc.kill()
+    _sigterm_mid_collection(_KILLED_RESUMABLE, out, ready)
     partial = out / ".pointmaze-medium-explore-v0-partial"
     with np.load(partial / "progress.npz") as p:
         kept = int(p["done"].sum())
