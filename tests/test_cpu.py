@@ -64,3 +64,18 @@ def test_import_order_and_same_numbers():
     for row_on, row_off in zip(on["c"], off["c"]):
         assert row_on == pytest.approx(row_off, rel=1e-4, abs=1e-4)
     assert on["bmm"] < 1e-4 and off["bmm"] < 1e-4  # the batched path agrees with mm under both
+
+
+def test_machine_info_names_the_cpu_its_cores_and_widest_vector_unit():
+    import os
+
+    import torch
+
+    from torchrl_ebm.cpu import machine_info
+
+    info = machine_info()
+    assert set(info) == {"cpu", "cores", "isa", "torch"} and info["torch"] == torch.__version__
+    assert 1 <= info["cores"] <= os.cpu_count()
+    assert info["isa"] in ("amx", "avx512", "avx2", "other", None)
+    _, flags = _cpu_vendor_and_flags()
+    assert (info["isa"] == "avx2") == ("avx2" in flags and "avx512f" not in flags and "amx_tile" not in flags)

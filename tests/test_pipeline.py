@@ -110,6 +110,9 @@ def test_smoke_pipeline_reproduces_its_recorded_numbers(tmp_path, compose_cfg, c
         assert again["train_seconds"][stage] == saved["train_seconds"][stage] == recorded > 0
     assert "hilp | 0 (reused) |" in (run / "report.md").read_text()
     assert saved["size"] == "tiny" and saved["config"]["hilp"]["train"]["steps"] == 20
+    from torchrl_ebm.cpu import machine_info  # the machine its times were measured on, with the summary and each stage
+
+    assert saved["machine"] == json.loads((run / "hilp" / "results.json").read_text())["machine"] == machine_info()
     # publish_dir: the finished run's small files are copied to the committed-results folder ...
     common = [f"data_dir={tmp_path / 'data'}", f"cache_dir={tmp_path / 'cache'}", f"publish_dir={tmp_path / 'pub'}"]
     run_pipeline(compose_cfg("pipeline_smoke", common), run, compose_stage=compose_train, progress=False)

@@ -121,6 +121,41 @@ def test_the_cost_of_each_cell_is_the_measured_training_time(tmp_path):
     assert est["pipeline dataset"]["seconds"] == 40 * 14
 
 
+def test_each_pipeline_run_is_listed_with_its_budget_wall_time_machine_and_commit(tmp_path):
+    from torchrl_ebm.viz.table import pipeline_runs
+
+    def write(rel, res):
+        p = tmp_path / rel / "results.json"
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(json.dumps({"task": "pointmaze-giant-stitch", "size": "cpu", **res}))
+
+    machine = {"cpu": "Some CPU", "cores": 2, "isa": "avx2", "torch": "2.13.0"}
+    evaluation = {"ebm": {"overall": 0.5, "episodes_per_task": 50}, "hilp": {"overall": 0.1, "episodes_per_task": 50}}
+    write("s1", {"seed": 1, "stages": ["hilp", "ebm"], "other_stages": {}, "evaluation": evaluation,
+                 "wall_seconds": {"dataset": 60.0, "hilp": 5400.0, "ebm": 600.0, "figures": 0.0},
+                 "reused_stages": [], "train_seconds": {"hilp": 5000.0, "ebm": 500.0}, "machine": machine,
+                 "code": {"commit": "abcdef0123", "dirty": True},
+                 "config": {"hilp": {"train": {"steps": 100000, "batch_size": 256}},
+                            "ebm": {"train": {"steps": 10000, "batch_size": 256}}}})
+    # an older summary: no train_seconds / reused_stages / machine fields; its stages' files hold the rest
+    write("s0", {"seed": 0, "stages": ["hilp", "ebm"], "other_stages": {"gcbc": "gcbc/results.json"},
+                 "evaluation": evaluation, "wall_seconds": {"dataset": 0.0, "hilp": 0.2, "ebm": 1200.0}, "config": {}})
+    for stage, steps, secs in (("hilp", 30000, 3000.0), ("ebm", 10000, 900.0), ("gcbc", 50000, 700.0)):
+        write(f"s0/{stage}", {"seed": 0, "agent": stage, "steps": steps, "batch_size": 128,
+                              "train_seconds_this_run": secs, "final": {}})
+    rows = pipeline_runs(sorted(glob.glob(str(tmp_path / "**" / "results.json"), recursive=True)))
+    assert [(r["seed"], r["earlier_stages"]) for r in rows] == [(0, ["hilp", "gcbc"]), (1, [])]  # the stage files: no rows
+    assert rows[0]["budget"] == {"hilp": (30000, 128), "ebm": (10000, 128), "gcbc": (50000, 128)}
+    assert rows[0]["train_seconds"] == {"hilp": 3000.0, "ebm": 900.0, "gcbc": 700.0}
+    assert rows[1]["wall_minutes"] == pytest.approx(6060 / 60)
+    table([str(tmp_path / "**" / "results.json")], tmp_path / "out")
+    md = (tmp_path / "out" / "table.md").read_text()
+    assert ("| pointmaze-giant-stitch | 0 | hilp 30k x 128, ebm 10k x 128, gcbc 50k x 128 | 50 | hilp 3000 / ebm 900 / "
+            "gcbc 700 | 20 | hilp, gcbc | – | – |") in md
+    assert ("| pointmaze-giant-stitch | 1 | hilp 100k x 256, ebm 10k x 256 | 50 | hilp 5000 / ebm 500 | 101 | – "
+            "| Some CPU, 2 cores, avx2 | abcdef0 (dirty) |") in md
+
+
 def test_docs_section_is_regenerated_between_its_markers(tmp_path):
     from torchrl_ebm.viz.table import DOCS_BEGIN, DOCS_END, write_docs_section
 

@@ -34,7 +34,7 @@ import platform
 import sys
 from pathlib import Path
 
-__all__ = ["ENV_VAR", "mkl_intel_path", "enable_mkl_intel_path"]
+__all__ = ["ENV_VAR", "mkl_intel_path", "enable_mkl_intel_path", "machine_info"]
 
 ENV_VAR = "TORCHRL_EBM_MKL_INTEL_PATH"
 _MODES = ("auto", "1", "0")
@@ -51,6 +51,27 @@ def _cpu_vendor_and_flags() -> tuple[str | None, set[str]]:
     vendor = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("vendor_id")), None)
     flags = {f for line in lines if line.startswith(("flags", "Features")) for f in line.split(":", 1)[1].split()}
     return vendor, flags
+
+
+def machine_info() -> dict:
+    """The machine a result was measured on, recorded beside it: ``{"cpu": model name, "cores": usable CPUs,
+    "isa": widest of amx / avx512 / avx2 / other, "torch": version}`` (``None`` where unreadable). Speed figures
+    compare only within one machine (the project's CPUs differ 3x between sessions); this says which one."""
+    import torch
+
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        lines = []
+    model = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")), None)
+    _, flags = _cpu_vendor_and_flags()
+    isa = next((name for name, flag in (("amx", "amx_tile"), ("avx512", "avx512f"), ("avx2", "avx2")) if flag in flags),
+               "other" if flags else None)
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count()
+    return {"cpu": model or platform.processor() or None, "cores": cores, "isa": isa, "torch": torch.__version__}
 
 
 def _shim_path() -> str | None:

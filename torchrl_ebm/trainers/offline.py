@@ -17,7 +17,7 @@ from tqdm.auto import tqdm
 from torchrl_ebm.agents import Agent, file_digest, get_agent, merge_config, OfflineData, read_agent_file, save_agent
 from torchrl_ebm.allocator import keep_freed_memory
 from torchrl_ebm.checkpoint import atomic_write_text
-from torchrl_ebm.cpu import mkl_intel_path
+from torchrl_ebm.cpu import machine_info, mkl_intel_path
 from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.evaluation import evaluate_goal_policy
 from torchrl_ebm.objectives import SeedStack
@@ -371,7 +371,7 @@ class OfflineTrainer:
             "mkl_intel_path": mkl_intel_path()["active"], "keep_freed_memory": keep_freed_memory()["active"],
             "final": final,
             "config": self._recorded_config(seed),  # the agent as trained
-            "code": code_version(),
+            "code": code_version(), "machine": machine_info(),
         }
         atomic_write_text(run_dir / "results.json", json.dumps(results, indent=2))
         return results

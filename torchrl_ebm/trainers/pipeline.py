@@ -12,6 +12,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_ebm.agents import file_digest, get_agent, load_agent, method_names
 from torchrl_ebm.checkpoint import atomic_copy, atomic_write_text
+from torchrl_ebm.cpu import machine_info
 from torchrl_ebm.data import OGBenchExperienceReplay
 from torchrl_ebm.data.generation import dataset_paths, generate_dataset
 from torchrl_ebm.envs import make_ogbench_env
@@ -342,6 +343,7 @@ def run_pipeline(cfg: DictConfig, run_dir: str | Path, *, compose_stage: Callabl
         "wall_seconds": walls, "reused_stages": reused,
         "train_seconds": {stage: stage_results[stage].get("train_seconds_this_run") for stage in chain},
         "dataset_generated": generated, "figures": figures, "code": code_version(),
+        "machine": machine_info(),  # where this invocation ran (its wall times' machine)
         "artifacts": {stage: str(model_file(stages[stage], stage)) for stage in chain},
         "config": {"pipeline": OmegaConf.to_container(cfg, resolve=True),
                    **{stage: OmegaConf.to_container(c, resolve=True) for stage, c in stage_cfgs.items()}},
@@ -452,7 +454,8 @@ def _publish(run_dir: Path, publish: Path, results: dict, stages: list[str]) -> 
             merged["stage_extras"].setdefault(stage, (old.get("stage_extras") or {}).get(stage, {}))
             if stage in (old.get("config") or {}):
                 merged["config"].setdefault(stage, old["config"][stage])
-        own = {"stages", "artifacts", "wall_seconds", "reused_stages", "train_seconds", "figures", "code", "agent", "dataset_generated", "stale_stages"}
+        own = {"stages", "artifacts", "wall_seconds", "reused_stages", "train_seconds", "figures", "code", "machine", "agent", "dataset_generated",
+               "stale_stages"}
         stale = any(v.startswith("published;") for v in merged["stale_stages"].values())
         for key, value in old.items():  # the published run's extras (e.g. its HILP encoder's Spearman), unless stale
             if not stale and key not in own and merged.get(key) is None:

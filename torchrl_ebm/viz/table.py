@@ -16,7 +16,7 @@ from torchrl_ebm.errors import OGBenchInputError
 from torchrl_ebm.tasks import get_task
 from torchrl_ebm.viz.figures import plt, save_figure
 
-__all__ = ["build_table", "collect", "summarise", "representation", "shortcuts", "validation_lines"]
+__all__ = ["build_table", "collect", "summarise", "representation", "shortcuts", "validation_lines", "pipeline_runs"]
 
 
 def _runs(paths: list[str], size: str | None = None):
@@ -217,6 +217,65 @@ def budgets(paths: list[str], size: str | None = None, *, names: dict[str, str])
     return {m: sorted(v) for m, v in out.items()}
 
 
+def pipeline_runs(paths: list[str], size: str | None = None) -> list[dict]:
+    """One entry per pipeline summary among ``paths`` (the runs behind the table's cells, in task and seed
+    order): its task, seed, each stage's steps x batch (``config.<stage>.train``), the evaluations' episodes
+    per task, each stage's training seconds (as the stage's results.json recorded it), the wall time of the
+    invocation that wrote the summary, the stages it did not train itself (reused, or merged from an earlier
+    published run: that wall time leaves them out), the machine and the commit."""
+    rows = []
+    for path, res in _runs(paths, size):
+        if "wall_seconds" not in res or "stages" not in res:  # train.py runs and stage files
+            continue
+        stages = [*res["stages"], *(res.get("other_stages") or {})]
+        config, train = res.get("config") or {}, dict(res.get("train_seconds") or {})
+        budget = {}
+        for s in stages:
+            stage_file = Path(path).parent / s / "results.json"  # the stage's own record, beside the summary
+            own = json.loads(stage_file.read_text()) if stage_file.is_file() else {}
+            if train.get(s) is None:  # summaries older than their train_seconds field
+                train[s] = own.get("train_seconds_this_run")
+            cfg = (config.get(s) or {}).get("train") or {}
+            budget[s] = (cfg.get("steps", own.get("steps")), cfg.get("batch_size", own.get("batch_size")))
+        episodes = sorted({ev.get("episodes_per_task") for ev in (res.get("evaluation") or {}).values()
+                           if isinstance(ev, dict) and ev.get("episodes_per_task") is not None})
+        reused = res.get("reused_stages")
+        if reused is None:  # older summaries: a reused stage's wall time is only its check (well under a second)
+            reused = [s for s in res["stages"] if res["wall_seconds"].get(s, 0.0) < 1.0]
+        earlier = [*reused, *(res.get("other_stages") or {})]
+        rows.append({"task": get_task(res["task"]).name, "seed": int(res["seed"]), "budget": budget,
+                     "episodes_per_task": episodes, "train_seconds": {s: train.get(s) for s in stages},
+                     "wall_minutes": sum(res["wall_seconds"].values()) / 60, "earlier_stages": earlier,
+                     "machine": res.get("machine"), "commit": res.get("code")})
+    return sorted(rows, key=lambda r: (_task_order(r["task"]), r["seed"]))
+
+
+def pipeline_run_lines(rows: list[dict]) -> list[str]:
+    """:func:`pipeline_runs` as a markdown table (empty without pipeline runs)."""
+    if not rows:
+        return []
+
+    def k(n):
+        return "?" if n is None else (f"{n // 1000}k" if n % 1000 == 0 else str(n))
+
+    lines = ["Pipeline runs behind the cells (each stage's steps x batch and training seconds as its results.json "
+             "recorded them; wall time: the invocation that wrote the summary, without the stages it did not train "
+             "itself):", "",
+             "| task | seed | steps x batch | episodes/task | training s | wall (min) | stages not trained here "
+             "| machine | commit |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        budget = ", ".join(f"{s} {k(n)} x {b or '?'}" for s, (n, b) in r["budget"].items())
+        train = " / ".join(f"{s} {v:.0f}" for s, v in r["train_seconds"].items() if v is not None) or "–"
+        m = r["machine"]
+        machine = f"{m.get('cpu')}, {m.get('cores')} cores, {m.get('isa')}" if m else "–"
+        c = r["commit"]
+        commit = f"{c['commit'][:7]}{' (dirty)' if c.get('dirty') else ''}" if c and c.get("commit") else "–"
+        lines.append(f"| {r['task']} | {r['seed']} | {budget} | {', '.join(map(str, r['episodes_per_task'])) or '–'} "
+                     f"| {train} | {r['wall_minutes']:.0f} | {', '.join(r['earlier_stages']) or '–'} | {machine} "
+                     f"| {commit} |")
+    return lines
+
+
 def costs(paths: list[str], size: str | None = None) -> dict[tuple[str, str], list[float]]:
     """``{(task, stage): [seconds per seed, ...]}``: the measured training time of every run (a seed
     stack's time split evenly over its seeds; a pipeline's dataset generation and figures as stages of
@@ -332,7 +391,7 @@ def summarise(table: dict, names: dict[str, str]) -> tuple[list[str], list[str],
 
 def write_table(out: Path, tasks, methods, cells, published: dict, names: dict[str, str],
                 budget: dict[str, list[str]] | None = None, rho: dict | None = None,
-                shortcut: dict | None = None, descent: dict | None = None) -> None:
+                shortcut: dict | None = None, descent: dict | None = None, runs: list[dict] | None = None) -> None:
     pub_methods = sorted({m for t in tasks for m in published.get(t, {})})
     header = ["dataset"] + [f"{names[m]} (ours)" for m in methods] + [f"{m} (published)" for m in pub_methods]
     # tasks outside OGBench (gymnasium-robotics mazes) get rows below the average, which is OGBench's alone
@@ -365,6 +424,8 @@ def write_table(out: Path, tasks, methods, cells, published: dict, names: dict[s
         md += [f"- {names[m]}: " + "; ".join(budget[m]) for m in methods if m in budget]
     if rho:
         md += ["", *representation_lines(rho, cells, names, shortcut, descent)]
+    if runs:
+        md += ["", *pipeline_run_lines(runs)]
     atomic_write_text(out / "table.md", "\n".join(md))
     with open(out / "table.csv", "w", newline="") as f:
         csv.writer(f).writerows([header] + rows)
@@ -495,7 +556,7 @@ def build_table(run_globs: list[str], out: str | Path, size: str | None = None, 
     rho = representation(paths, size)
     ogbench_rho = {t: v for t, v in rho.items() if get_task(t).source == "ogbench"}
     write_table(out, tasks, methods, cells, published or {}, names, budgets(paths, size, names=names), rho,
-                shortcuts(paths, size), descents(paths, size))
+                shortcuts(paths, size), descents(paths, size), pipeline_runs(paths, size))
     write_costs(out, costs(paths, size))
     ogbench_tasks = [t for t in tasks if get_task(t).source == "ogbench"]  # the plots are OGBench's figures
     plotted = [m for m in methods if any((t, m) in cells for t in ogbench_tasks)]
