@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+from torchrl_ebm.cpu import machine_info
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,16 +33,6 @@ def _args(argv: list[str]) -> dict:
             raise SystemExit(f"unknown or empty argument {a!r}; expected key=value with key in {sorted(opts)}")
         opts[key] = value
     return opts
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
 
 
 def _sweep(opts: dict, launcher: list[str], sweep_dir: Path) -> dict:
@@ -74,7 +65,7 @@ def main(argv: list[str]) -> None:
 
             shutil.rmtree(scratch / name)
     results = {"budget": {k: opts[k] for k in ("agent", "task", "steps", "episodes")} | {"size": "cpu", "seeds": [0, 1]},
-               "machine": {"cpu": _cpu_model(), "cores": os.cpu_count()},
+               "machine": machine_info(),
                "sequential": _sweep(opts, [], scratch / "sequential"),
                "joblib": _sweep(opts, ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"], scratch / "joblib")}
     results["speedup"] = round(results["sequential"]["wall_seconds"] / results["joblib"]["wall_seconds"], 3)

@@ -64,6 +64,9 @@ def test_the_reference_is_timed_in_the_run_and_ratios_come_from_it(compose_cfg, 
     assert abs(cpu["hilp"]["references"]["hiql"]["ratio"] - cpu["hilp"]["steps_per_second"] / 8.0) < 1e-9
     assert "GCIQL 4.00" in to_markdown(res) and res["evaluation"]["agent"] == "gcbc"
     assert res["machine"]["mkl_intel_path"]["reason"] and "MKL's Intel path" in to_markdown(res)
+    from torchrl_ebm.cpu import machine_info  # the CPU named as every other record of a time names it
+
+    assert machine_info().items() <= res["machine"].items()
     broken = _tiny(compose_cfg, "sizes=[cpu]", "agents=[gcbc]", "precisions=[float32]", "seed_stack_sizes=[]",
                    "eval_agent=null", "timed_steps=1", "timed_rounds=1", "warmup_steps=0",
                    f"reference.python={sys.executable}", f"reference.impls={tmp_path}", f"reference.script={script}")

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from torchrl_ebm.cpu import _cpu_vendor_and_flags, _shim_path, enable_mkl_intel_path, ENV_VAR, mkl_intel_path
+from torchrl_ebm.cpu import _cpu_vendor_and_flags, _cpuinfo, _shim_path, enable_mkl_intel_path, ENV_VAR, mkl_intel_path
 
 _PROBE = """
 import json, sys
@@ -79,3 +79,5 @@ def test_machine_info_names_the_cpu_its_cores_and_widest_vector_unit():
     assert info["isa"] in ("amx", "avx512", "avx2", "other", None)
     _, flags = _cpu_vendor_and_flags()
     assert (info["isa"] == "avx2") == ("avx2" in flags and "avx512f" not in flags and "amx_tile" not in flags)
+    model, vendor, all_flags = _cpuinfo()  # one read of /proc/cpuinfo gives all three
+    assert (vendor, all_flags) == _cpu_vendor_and_flags() and (info["cpu"] == model or model is None)

@@ -71,7 +71,9 @@ def test_the_table_is_priced_from_its_measurements(compose_cfg, compose_train, t
         assert torch.get_num_threads() == 2  # the caller's threads back (the run used threads=1)
     finally:
         torch.set_num_threads(threads)
-    assert res["machine"]["torch_threads"] == 1
+    from torchrl_ebm.cpu import machine_info
+
+    assert res["machine"]["torch_threads"] == 1 and machine_info().items() <= res["machine"].items()
     assert torch.equal(torch.random.get_rng_state(), state)  # the caller's random stream untouched
     m, stages, seeds = res["measured"], res["stages"], 2
     assert set(stages) == {f"{TASK}/{s}" for s in ("gcbc", "hilp", "ebm", "ebm_paper")}  # HILP once, for two methods

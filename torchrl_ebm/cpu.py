@@ -41,30 +41,35 @@ _MODES = ("auto", "1", "0")
 _status: dict | None = None
 
 
-def _cpu_vendor_and_flags() -> tuple[str | None, set[str]]:
-    """``(vendor_id, flags)`` from ``/proc/cpuinfo`` (x86 ``flags`` and Arm ``Features``, over all cores);
-    ``(None, set())`` where it cannot be read."""
+def _cpuinfo() -> tuple[str | None, str | None, set[str]]:
+    """``(model name, vendor_id, flags)`` from one read of ``/proc/cpuinfo`` (x86 ``flags`` and Arm
+    ``Features``, over all cores); ``(None, None, set())`` where it cannot be read."""
     try:
         lines = Path("/proc/cpuinfo").read_text().splitlines()
     except OSError:
-        return None, set()
-    vendor = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("vendor_id")), None)
+        return None, None, set()
+
+    def first(key: str) -> str | None:
+        return next((line.split(":", 1)[1].strip() for line in lines if line.startswith(key)), None)
+
     flags = {f for line in lines if line.startswith(("flags", "Features")) for f in line.split(":", 1)[1].split()}
+    return first("model name"), first("vendor_id"), flags
+
+
+def _cpu_vendor_and_flags() -> tuple[str | None, set[str]]:
+    """``(vendor_id, flags)`` of :func:`_cpuinfo`."""
+    _, vendor, flags = _cpuinfo()
     return vendor, flags
 
 
 def machine_info() -> dict:
     """The machine a result was measured on, recorded beside it: ``{"cpu": model name, "cores": usable CPUs,
     "isa": widest of amx / avx512 / avx2 / other, "torch": version}`` (``None`` where unreadable). Speed figures
-    compare only within one machine (the project's CPUs differ 3x between sessions); this says which one."""
+    compare only within one machine (the project's CPUs differ 3x between sessions); this says which one.
+    Every record of a time (training results, pipeline summaries, benchmarks, the table's cost) carries it."""
     import torch
 
-    try:
-        lines = Path("/proc/cpuinfo").read_text().splitlines()
-    except OSError:
-        lines = []
-    model = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")), None)
-    _, flags = _cpu_vendor_and_flags()
+    model, _, flags = _cpuinfo()
     isa = next((name for name, flag in (("amx", "amx_tile"), ("avx512", "avx512f"), ("avx2", "avx2")) if flag in flags),
                "other" if flags else None)
     try:

@@ -24,7 +24,7 @@ from torch.utils.flop_counter import flop_registry
 
 from torchrl_ebm.agents import get_agent
 from torchrl_ebm.allocator import keep_freed_memory
-from torchrl_ebm.cpu import mkl_intel_path
+from torchrl_ebm.cpu import machine_info, mkl_intel_path
 from torchrl_ebm.evaluation import evaluate_goal_policy
 from torchrl_ebm.objectives import SeedStack
 from torchrl_ebm.tasks import get_task
@@ -282,8 +282,8 @@ def run_benchmark(cfg: DictConfig, compose_run: Callable[[list[str]], DictConfig
         peaks["bfloat16"] = matmul_peak_gflops(dtype=torch.bfloat16)
     ref_cfg = cfg.get("reference")
     not_ready = _reference_ready(ref_cfg)
-    res = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
-                       "torch_threads": torch.get_num_threads(), "torch": torch.__version__,
+    res = {"machine": {**machine_info(), "platform": platform.platform(), "processor": platform.processor(),
+                       "torch_threads": torch.get_num_threads(),
                        "mkl_intel_path": mkl_intel_path(), "keep_freed_memory": keep_freed_memory()},
            "matmul_peak_gflops": peaks["float32"], "matmul_peak_gflops_by_dtype": peaks, "sizes": {},
            "reference": {"status": not_ready or "timed in this run", "runs": {}}}

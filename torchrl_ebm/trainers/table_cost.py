@@ -59,6 +59,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from torchrl_ebm.cpu import machine_info
 from torchrl_ebm.agents import get_agent
 from torchrl_ebm.data.generation import generate_dataset
 from torchrl_ebm.data.generation.generate import default_workers
@@ -370,8 +371,8 @@ def _run_table_cost(cfg, compose_pipeline, compose_stage, progress) -> dict:
     parts["dataset generation"] = sum(d["seconds"] for d in dataset_costs.values())
     total = sum(parts.values())
     return {
-        "machine": {"platform": platform.platform(), "processor": platform.processor(), "cores": os.cpu_count(),
-                    "torch_threads": threads, "torch": torch.__version__},
+        "machine": {**machine_info(), "platform": platform.platform(), "processor": platform.processor(),
+                    "torch_threads": threads},
         "matmul_peak_gflops": peak, "matmul_peak_gflops_after": peak_after,
         "size": size,
         "seeds": seeds, "episodes_per_task": episodes, "tasks": [get_task(t).name for t in cfg.tasks],
