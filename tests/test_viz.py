@@ -45,3 +45,22 @@ def test_figures_are_written(tmp_path):
     for name, fig in figs.items():
         path = save_figure(fig, tmp_path / f"{name}.png")
         assert path.stat().st_size > 5000 and path.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_dataset_coverage_counts_the_free_space_a_dataset_visits(tmp_path):
+    from torchrl_ebm.viz import plot_dataset_coverage, save_figure
+
+    layout = maze_layout("medium")
+    free = layout.free_cells
+    # one state at the centre of every free cell: each falls in one of its cell's 16 quarter-cell bins,
+    # so 1/16 of the free-space bins are visited
+    xy = np.array([layout.ij_to_xy(c) for c in free])
+    terminals = np.zeros(len(free), dtype=bool)
+    terminals[[2, len(free) - 1]] = True  # two episodes: 3 rows, then the rest
+    fig = plot_dataset_coverage(xy, terminals, layout, episodes=2)
+    panel_density, panel_episodes = fig.axes[:2]  # (then the colorbar)
+    assert panel_density.get_title() == f"{len(free)} states, 2 episodes; 6% of the free-space bins visited"
+    assert len(panel_episodes.lines) == 2 and "rows each" not in panel_episodes.get_title()  # unequal lengths
+    assert save_figure(fig, tmp_path / "coverage.png").stat().st_size > 0
+    with pytest.raises(ValueError, match="xy \\[R, 2\\] and terminals \\[R\\]"):
+        plot_dataset_coverage(xy[:, :1], terminals, layout)

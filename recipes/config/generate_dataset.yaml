@@ -9,6 +9,7 @@ noise: null             # null: the task's OGBench action noise
 workers: null           # null: all CPU cores (at most 8)
 expert: null            # antmaze: an ant_expert.pt (recipes/train_ant_expert.py); null: the one shipped in torchrl_ebm/experts
 overwrite: false
+figure: true            # coverage.png in the run folder: the training states' density over the maze and a few episodes
 resume: true            # a disk-backed collection (the explore datasets) keeps its finished episodes when interrupted; the same call continues
 
 hydra:

@@ -17,7 +17,7 @@ from torchrl_ebm.maze import MazeLayout  # noqa: E402
 from torchrl_ebm.viz.maze_plot import draw_maze  # noqa: E402
 
 __all__ = ["plot_energy_landscape", "plot_latent_plan", "plot_latent_descent", "plot_latent_distance_map", "plot_latent_profile",
-           "plot_learning_curves", "plot_rollouts", "save_figure"]
+           "plot_learning_curves", "plot_rollouts", "plot_dataset_coverage", "save_figure"]
 
 
 def save_figure(fig, path: str | Path) -> Path:
@@ -231,4 +231,50 @@ def plot_rollouts(paths: dict, layout: MazeLayout, *, title: str = ""):
         ax.set_xlabel("")
         ax.set_ylabel("")
     fig.suptitle(title or "evaluation episodes (green: reached the goal; red: did not)")
+    return fig
+
+
+def plot_dataset_coverage(xy: np.ndarray, terminals: np.ndarray, layout: MazeLayout, *, episodes: int = 6,
+                          seed: int = 0, title: str = ""):
+    """Where a dataset's states lie in the maze: the density of every state's xy (log scale, one bin per
+    quarter of a maze cell) and, beside it, ``episodes`` whole episodes drawn at random (start: circle).
+    Navigate data shows the commanded-goal corridors, stitch data its short 4-cell pieces, explore data
+    the noisy wandering; a region the data never visits (so no agent can learn it) shows as a hole.
+
+    Args:
+        xy: ``[R, 2]`` the dataset rows' positions (an OGBench file's ``observations[:, :2]``).
+        terminals: ``[R]`` the file's ``terminals`` (1 on each episode's last row).
+        layout: the task's maze.
+    """
+    xy, terminals = np.asarray(xy, dtype=np.float64), np.asarray(terminals, dtype=bool)
+    if xy.ndim != 2 or xy.shape[1] != 2 or len(xy) != len(terminals) or not len(xy):
+        raise ValueError(f"plot_dataset_coverage needs xy [R, 2] and terminals [R] with R > 0; got {xy.shape} "
+                         f"and {terminals.shape}")
+    ends = np.flatnonzero(terminals)
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    fig, (ax_d, ax_e) = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
+    draw_maze(ax_d, layout)
+    u = layout.maze_unit
+    (x0, x1), (y0, y1) = ax_d.get_xlim(), ax_d.get_ylim()
+    bins = [np.arange(x0, x1 + u / 4, u / 4), np.arange(y0, y1 + u / 4, u / 4)]
+    counts, xe, ye = np.histogram2d(xy[:, 0], xy[:, 1], bins=bins)
+    shown = np.ma.masked_equal(counts.T, 0)
+    mesh = ax_d.pcolormesh(xe, ye, np.ma.log10(shown), cmap="viridis", zorder=1)
+    fig.colorbar(mesh, ax=ax_d, label="log10 states per bin")
+    cx, cy = np.meshgrid((xe[:-1] + xe[1:]) / 2, (ye[:-1] + ye[1:]) / 2, indexing="ij")
+    ij = layout.xy_to_ij_array(np.stack([cx, cy], -1))
+    inside = (ij[..., 0] >= 0) & (ij[..., 0] < layout.height) & (ij[..., 1] >= 0) & (ij[..., 1] < layout.width)
+    free = inside & (layout.maze_map[ij[..., 0].clip(0, layout.height - 1), ij[..., 1].clip(0, layout.width - 1)] == 0)
+    ax_d.set_title(f"{len(xy):,} states, {len(ends):,} episodes; {100 * (counts[free] > 0).mean():.0f}% of the "
+                   "free-space bins visited", fontsize=9)
+    draw_maze(ax_e, layout)
+    pick = np.random.default_rng(seed).choice(len(ends), size=min(episodes, len(ends)), replace=False)
+    for k, e in enumerate(pick):
+        path = xy[starts[e]:ends[e] + 1]
+        ax_e.plot(path[:, 0], path[:, 1], lw=0.9, c=plt.cm.tab10(k % 10), zorder=2)
+        ax_e.scatter(*path[0], marker="o", s=22, c="white", edgecolors=plt.cm.tab10(k % 10), linewidths=1.0, zorder=3)
+    lengths = np.unique(ends - starts + 1)
+    ax_e.set_title(f"{len(pick)} episodes drawn at random"
+                   + (f" ({lengths[0]} rows each)" if len(lengths) == 1 else ""), fontsize=9)
+    fig.suptitle(title or "dataset coverage")
     return fig
