@@ -283,12 +283,12 @@ def test_latent_profiles_per_task_from_hilp_runs_and_pipeline_summaries(tmp_path
 def test_validation_settings_table_marks_the_best_per_task_and_model(tmp_path):
     from torchrl_ebm.viz.table import validation_lines
 
-    def write(name, rate, overrides, policy="ebm", model="run/ebm/ebm_model.pt", pairs=10):
+    def write(name, rate, overrides, policy="ebm", model="run/ebm/ebm_model.pt", pairs=10, goal_pose=None):
         p = tmp_path / name
         p.write_text(json.dumps({"task": "pointmaze-large-navigate", "policy": policy, "checkpoint": model,
                                  "pairs": [{"init_ij": [1, 1], "goal_ij": [2, 2]}] * pairs,
                                  "per_task": {"pair1": rate}, "overall": rate, "episodes_per_task": 20,
-                                 "config": {"agent_overrides": overrides}}))
+                                 "config": {"agent_overrides": overrides, "goal_pose": goal_pose}}))
         return str(p)
 
     files = [write("a.json", 0.5, []), write("b.json", 0.75, ["planner.steps=3"]),
@@ -302,6 +302,10 @@ def test_validation_settings_table_marks_the_best_per_task_and_model(tmp_path):
     lines = validation_lines(files + [write("d.json", 0.9, [], policy="hilp_plan", model="run/ebm/ebm_model.pt")])
     assert any("| hilp_plan | defaults | **90.0** |" in line for line in lines)
     assert any("| ebm | planner.steps=3 | **75.0** |" in line for line in lines)
+    # the antmaze goal's body (evaluate.py goal_pose=...) is a setting too; env (OGBench's) is the default
+    lines = validation_lines(files + [write("e.json", 0.6, [], goal_pose="dataset"), write("f.json", 0.4, [], goal_pose="env")])
+    assert any("| ebm | goal_pose=dataset | 60.0 |" in line for line in lines)
+    assert sum("| ebm | defaults |" in line for line in lines) == 2
     assert validation_lines([]) == []
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"task": "pointmaze-large-navigate", "per_task": {"task1": 1.0}, "overall": 1.0}))

@@ -587,7 +587,10 @@ def validation_lines(paths: list[str]) -> list[str]:
         if not pairs or "per_task" not in res:
             raise OGBenchInputError(f"{path} is not a validation-pairs evaluation (no 'pairs'): "
                                     "evaluate.py pairs=validation writes them")
-        overrides = list((res.get("config") or {}).get("agent_overrides") or [])
+        config = res.get("config") or {}
+        overrides = list(config.get("agent_overrides") or [])
+        if config.get("goal_pose") not in (None, "env"):  # an evaluation-time setting outside the agent's config
+            overrides.append(f"goal_pose={config['goal_pose']}")
         rows.append({"task": get_task(res["task"]).name, "model": str(res.get("checkpoint")),
                      "policy": res.get("policy"), "settings": ", ".join(overrides) or "defaults",
                      "rate": 100.0 * res["overall"], "episodes": res.get("episodes_per_task"), "pairs": len(pairs),
