@@ -422,6 +422,9 @@ def test_a_resumable_collection_interrupted_continues_to_the_files_of_an_uninter
     _same_files(ref, got)
     meta = json.loads(got[0].with_suffix(".json").read_text())
     assert meta["resumed_from_episodes"] == 22 and meta["disk_backed_arrays"] is True
+    from torchrl_ebm.cpu import machine_info  # where and when: the record's times hold on that machine
+
+    assert meta["machine"] == machine_info() and meta["generated_at"].endswith("Z") and "code" in meta
     assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in (tmp_path / "ref").iterdir())
 
 

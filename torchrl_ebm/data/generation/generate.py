@@ -32,6 +32,7 @@ import torch
 from tqdm.auto import tqdm
 
 from torchrl_ebm.checkpoint import atomic_write, atomic_write_text, terminate_cleanly
+from torchrl_ebm.cpu import machine_info
 from torchrl_ebm.data.generation.collect import EpisodeArrays, collect_episode
 from torchrl_ebm.data.generation.policies import DirectionPolicy, make_direction_policy
 from torchrl_ebm.data.generation.simulator import LocomazeSimulator
@@ -479,6 +480,8 @@ def _collect_and_write(task: OGBenchTask, cfg: GenerationConfig, expert: Directi
         cleanup()
     kept = partial.folder if partial is not None else None
     partial = None
+    from torchrl_ebm.trainers.publish import code_version  # (the trainers package imports this one)
+
     meta = {
         "generator": "torchrl_ebm.data.generation",
         "dataset_id": task.dataset_id,
@@ -499,6 +502,10 @@ def _collect_and_write(task: OGBenchTask, cfg: GenerationConfig, expert: Directi
         # ant: the fraction of (training) episodes in which the noisy expert turns the ant upside down
         # (it cannot right itself: the rest of such an episode is spent on its back)
         "episodes_turned_over": round(float(flipped[:n_train].mean()), 4) if task.agent == "ant" else None,
+        # when, where and by which code: the times above hold on this machine only
+        "generated_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "machine": machine_info(),
+        "code": code_version(),
     }
     meta_path = train_path.with_suffix(".json")
     atomic_write_text(meta_path, json.dumps(meta, indent=2))
